@@ -1,0 +1,119 @@
+"""The ftpgcs command line: plan, bench; every FtpgcsError becomes one line and an exit status."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from ftpgcs.errors import FtpgcsError, InputError
+from ftpgcs.planning.plan import FlightPlan, LegKind
+from ftpgcs.planning.problem import Problem
+
+
+def _plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
+    fleet = problem.fleet
+    lines = [
+        f"scenario {name}: {problem.n} sensors, {len(plan.vehicles)} vehicles, "
+        f"algorithm {plan.algorithm}",
+        f"{'vehicle':>7}  {'time_s':>9}  {'sensors':>7}  {'hover_s':>8}  {'distance_m':>10}",
+    ]
+    for k, v in enumerate(plan.vehicles, start=1):
+        served = {leg.sensor for leg in v.legs if leg.sensor is not None}
+        hover = sum(leg.hover_s for leg in v.legs if leg.kind is LegKind.HOVER)
+        dist = sum(leg.horizontal_m for leg in v.legs)
+        lines.append(
+            f"{k:>7}  {v.predicted_time_s:>9.1f}  {len(served):>7}  {hover:>8.1f}  {dist:>10.0f}"
+        )
+    ratio = plan.max_time_s / plan.lower_bound_s if plan.lower_bound_s > 0 else float("nan")
+    lines.append(
+        f"longest mission {plan.max_time_s:.1f} s, shortest {plan.min_time_s:.1f} s, "
+        f"lower bound {plan.lower_bound_s:.1f} s (longest / bound = {ratio:.3f}); "
+        f"times at v_f {fleet.horizontal_speed_m_s:g} m/s, v_h {fleet.vertical_speed_m_s:g} m/s, "
+        "take-off and landing included"
+    )
+    lines.extend(f"note: {note}" for note in plan.notes)
+    return "\n".join(lines)
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from ftpgcs.formats.plan_json import write_plan
+    from ftpgcs.planning.solve import plan
+    from ftpgcs.scenario import load_scenario
+
+    scenario = load_scenario(Path(args.scenario))
+    result = plan(scenario.problem, args.algorithm)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory")
+    write_plan(out / "plan.json", result, scenario.problem, scenario.name)
+    print(_plan_table(result, scenario.problem, scenario.name))
+    print(f"wrote {out / 'plan.json'}")
+    return 0
+
+
+def _cmd_bench_paper(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import paper
+
+    def progress(done: int, total: int) -> None:
+        print(f"\r  {done}/{total} points", end="", file=sys.stderr, flush=True)
+
+    csv_path = paper.run(
+        fig=args.fig,
+        instances=args.instances,
+        seed=args.seed,
+        jobs=args.jobs,
+        out_dir=Path(args.out),
+        progress=progress,
+    )
+    print(file=sys.stderr)
+    print(paper.summary(csv_path))
+    print(f"wrote {csv_path} and {csv_path.with_suffix('.png')}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from ftpgcs.planning.solve import ALGORITHMS
+
+    parser = argparse.ArgumentParser(
+        prog="ftpgcs",
+        description="Plan a fleet of copters to collect a sensor network's data, "
+        "and turn the plan into MAVLink missions.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plan", help="plan a scenario and write the flight plan")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--out", required=True, help="directory for plan.json")
+    p.add_argument("--algorithm", default="ftpm", choices=sorted(ALGORITHMS))
+    p.set_defaults(func=_cmd_plan)
+
+    b = sub.add_parser("bench", help="benchmarks run on demand")
+    bsub = b.add_subparsers(dest="bench", required=True)
+    bp = bsub.add_parser("paper", help="regenerate the paper's Section VI experiments")
+    bp.add_argument("--fig", type=int, default=7, choices=[7, 8, 9, 10])
+    bp.add_argument("--instances", type=int, default=100)
+    bp.add_argument("--seed", type=int, default=2024)
+    bp.add_argument("--jobs", type=int, default=2)
+    bp.add_argument("--out", default="bench-out")
+    bp.set_defaults(func=_cmd_bench_paper)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.func(args)
+        return code
+    except FtpgcsError as error:
+        print(f"ftpgcs: error: {error}", file=sys.stderr)
+        return error.exit_code
+    except KeyboardInterrupt:
+        print("ftpgcs: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,64 @@
+"""The one exception tree of ftpgcs: every error a user can cause or meet derives from FtpgcsError.
+
+Each class carries the facts a caller may want (which field, which sensor) and builds its own
+message; the CLI prints ``str(error)`` on one line and exits with ``error.exit_code``.
+
+    FtpgcsError                 exit 1: an internal failure that is not the user's doing
+    ├── InputError              exit 2: bad input (a scenario, a file, a URL, an option)
+    │   └── ScenarioError       a scenario file, or one of its sensors, is invalid
+    └── PlanningError           exit 1: the planner could not produce a valid plan
+"""
+
+from __future__ import annotations
+
+
+class FtpgcsError(Exception):
+    """Root of every error ftpgcs raises on purpose."""
+
+    exit_code = 1
+
+
+class InputError(FtpgcsError):
+    """The user gave something we cannot use; exit status 2."""
+
+    exit_code = 2
+
+
+class ScenarioError(InputError):
+    """A scenario is invalid.
+
+    >>> str(ScenarioError("must be > 0, got -1", field="fleet.vehicles", source="a.toml"))
+    'a.toml: fleet.vehicles: must be > 0, got -1'
+    """
+
+    def __init__(
+        self,
+        problem: str,
+        *,
+        field: str | None = None,
+        sensor: str | None = None,
+        source: str | None = None,
+    ) -> None:
+        self.problem = problem
+        self.field = field
+        self.sensor = sensor
+        self.source = source
+        super().__init__(self._message())
+
+    def _message(self) -> str:
+        where = []
+        if self.source:
+            where.append(self.source)
+        if self.sensor is not None:
+            where.append(f"sensor {self.sensor!r}")
+        if self.field:
+            where.append(self.field)
+        return ": ".join([*where, self.problem])
+
+    def with_source(self, source: str) -> ScenarioError:
+        """The same error, located in ``source`` (a file name)."""
+        return ScenarioError(self.problem, field=self.field, sensor=self.sensor, source=source)
+
+
+class PlanningError(FtpgcsError):
+    """The planner failed to produce a plan that collects every sensor's data."""

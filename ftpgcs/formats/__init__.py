@@ -1,0 +1,1 @@
+"""File formats ftpgcs writes and reads: plan.json now; mission files in the missions layer."""

@@ -1,0 +1,109 @@
+"""plan.json: a fleet's flight plan in local metres, with its times, bounds and data per sensor."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from ftpgcs.errors import InputError
+from ftpgcs.formats.atomic import write_text
+from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, VehiclePlan
+from ftpgcs.planning.problem import Problem
+
+FORMAT = "ftpgcs-plan"
+VERSION = 1
+
+
+def _leg_json(leg: Leg, problem: Problem) -> dict[str, Any]:
+    return {
+        "kind": str(leg.kind),
+        "start_m": [round(c, 4) for c in leg.start],
+        "end_m": [round(c, 4) for c in leg.end],
+        "duration_s": round(leg.duration_s(problem.fleet), 6),
+        "hover_s": round(leg.hover_s, 6),
+        "sensor": None if leg.sensor is None else problem.sensors[leg.sensor].id,
+    }
+
+
+def plan_to_json(plan: FlightPlan, problem: Problem, scenario_name: str = "") -> dict[str, Any]:
+    total = [0.0] * problem.n
+    for v in plan.vehicles:
+        for i, amount in v.collected.items():
+            total[i] += amount
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "scenario": scenario_name,
+        "algorithm": plan.algorithm,
+        "frame": "metres east/north of the base station, up from the ground at the base",
+        "max_time_s": round(plan.max_time_s, 6),
+        "min_time_s": round(plan.min_time_s, 6),
+        "lower_bound_s": round(plan.lower_bound_s, 6),
+        "paper_lower_bound_s": round(plan.paper_lower_bound_s, 6),
+        "notes": list(plan.notes),
+        "vehicles": [
+            {
+                "vehicle": k + 1,
+                "predicted_time_s": round(v.predicted_time_s, 6),
+                "legs": [_leg_json(leg, problem) for leg in v.legs],
+                "collected": {
+                    problem.sensors[i].id: round(amount, 9)
+                    for i, amount in sorted(v.collected.items())
+                },
+            }
+            for k, v in enumerate(plan.vehicles)
+        ],
+        "sensors": [
+            {
+                "id": s.id,
+                "east_m": s.east_m,
+                "north_m": s.north_m,
+                "data": s.data,
+                "collected": round(total[i], 9),
+            }
+            for i, s in enumerate(problem.sensors)
+        ],
+    }
+
+
+def write_plan(path: Path, plan: FlightPlan, problem: Problem, scenario_name: str = "") -> None:
+    text = json.dumps(plan_to_json(plan, problem, scenario_name), indent=1, allow_nan=False)
+    write_text(path, text + "\n")
+
+
+def read_plan(path: Path, problem: Problem) -> FlightPlan:
+    """Read a plan.json back against the problem it was made for (sensor ids must match)."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as error:
+        raise InputError(f"{path}: cannot read plan: {error}") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise InputError(f"{path}: not an ftpgcs plan.json (no format {FORMAT!r})")
+    index = {s.id: i for i, s in enumerate(problem.sensors)}
+    try:
+        vehicles = []
+        for v in doc["vehicles"]:
+            legs = []
+            for leg in v["legs"]:
+                sensor = leg["sensor"]
+                legs.append(
+                    Leg(
+                        LegKind(leg["kind"]),
+                        tuple(float(c) for c in leg["start_m"]),  # type: ignore[arg-type]
+                        tuple(float(c) for c in leg["end_m"]),  # type: ignore[arg-type]
+                        float(leg["hover_s"]),
+                        None if sensor is None else index[sensor],
+                    )
+                )
+            collected = {index[s]: float(a) for s, a in v["collected"].items()}
+            vehicles.append(VehiclePlan(tuple(legs), float(v["predicted_time_s"]), collected))
+        return FlightPlan(
+            str(doc["algorithm"]),
+            tuple(vehicles),
+            float(doc["lower_bound_s"]),
+            float(doc["paper_lower_bound_s"]),
+            tuple(str(n) for n in doc.get("notes", [])),
+        )
+    except (KeyError, TypeError, ValueError) as error:
+        raise InputError(f"{path}: malformed plan.json: {error!r}") from None

@@ -1,0 +1,104 @@
+"""Lower bounds on the best possible makespan: what no plan for m copters can beat.
+
+``lower_bound_s`` is provable (in the paper's model, given its Lemma 1):
+
+- Sum bound. Contract every disk (and the base) to a node; the parts of all tours outside
+  the disks connect every node, so they are at least the minimum spanning tree with edge
+  weight = gap between two disks (or the base and a disk). Inside each cylinder the visits
+  take at least the PPS lower bound for its data (visits are sub-additive). Every copter
+  also climbs from and descends to the base. So the longest of m missions is at least
+  2h/v_h + (MST/v_f + sum of PPS bounds) / m.
+- Reach bound. Some copter flies to the farthest disk and back: 2h/v_h + 2 gap/v_f.
+
+``paper_lower_bound_s`` is the Section VI formula, (MST of the disk centres / v_f + sum of
+PPSA times - r/v_f) / m, kept to compare with the paper's figures. It is not a valid bound
+in general: the MST of the centres exceeds the TSPN optimum when disks sit close together.
+It carries no take-off and landing, like the paper's model.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import minimum_spanning_tree
+from scipy.spatial import Delaunay, QhullError
+
+from ftpgcs.planning.pps import pps_lower_bound
+from ftpgcs.planning.problem import Problem
+
+FloatArray = NDArray[np.float64]
+
+# scipy's MST reads a zero weight as "no edge"; touching disks have a zero gap.
+_NUDGE = 1e-9
+
+
+def _candidate_edges(xy: FloatArray) -> NDArray[np.int64]:
+    """Edges that contain a Euclidean MST: Delaunay's, or all pairs for tiny or degenerate sets."""
+    n = len(xy)
+    if n >= 4:
+        try:
+            simplices = Delaunay(xy).simplices
+            e = np.vstack([simplices[:, [0, 1]], simplices[:, [1, 2]], simplices[:, [0, 2]]])
+            return np.unique(np.sort(e, axis=1), axis=0)
+        except QhullError:
+            pass  # collinear points: fall back to all pairs
+    i, j = np.triu_indices(n, k=1)
+    return np.stack([i, j], axis=1)
+
+
+def mst_length(xy: FloatArray, offset: float | None = None, shift_m: float = 0.0) -> float:
+    """MST over points with weight max(0, |p_i - p_j| - shift) (+ offsets of a depot row 0).
+
+    With ``offset`` given, row 0 is a depot joined to every other row with weight
+    max(0, |p_0 - p_i| - offset) as well.
+    """
+    n = len(xy)
+    if n < 2:
+        return 0.0
+    start = 1 if offset is not None else 0
+    e = _candidate_edges(xy[start:]) + start
+    w = np.maximum(np.hypot(*(xy[e[:, 0]] - xy[e[:, 1]]).T) - shift_m, 0.0)
+    rows, cols, weights = [e[:, 0]], [e[:, 1]], [w]
+    if offset is not None:
+        others = np.arange(1, n)
+        rows.append(np.zeros(n - 1, dtype=np.int64))
+        cols.append(others)
+        weights.append(np.maximum(np.hypot(*(xy[others] - xy[0]).T) - offset, 0.0))
+    graph = coo_matrix(
+        (np.concatenate(weights) + _NUDGE, (np.concatenate(rows), np.concatenate(cols))),
+        shape=(n, n),
+    ).tocsr()
+    tree = minimum_spanning_tree(graph)
+    return max(float(tree.sum()) - _NUDGE * (n - 1), 0.0)
+
+
+def lower_bound_s(problem: Problem, pps_bounds_s: FloatArray | None = None) -> float:
+    """A provable lower bound on the optimal makespan (the longest mission), climbs included."""
+    fleet = problem.fleet
+    r = problem.disk_radius_m
+    vf, vh, h = fleet.horizontal_speed_m_s, fleet.vertical_speed_m_s, fleet.cruise_alt_m
+    xy = problem.xy_m
+    in_pps = pps_lower_bound(problem) if pps_bounds_s is None else pps_bounds_s
+    # A disk over the base is partly served by the take-off climb, which the PPS bound does
+    # not see: count nothing for it rather than risk overstating.
+    over_base = np.hypot(xy[:, 0], xy[:, 1]) < r
+    in_pps = np.where(over_base, 0.0, in_pps)
+    points = np.vstack([np.zeros(2), xy])
+    gap_tree = mst_length(points, offset=r, shift_m=2 * r)
+    vertical = 2.0 * h / vh
+    total = vertical + (gap_tree / vf + float(in_pps.sum())) / fleet.vehicles
+    reach = vertical + 2.0 * float(np.max(np.maximum(np.hypot(*xy.T) - r, 0.0))) / vf
+    return max(total, reach)
+
+
+def paper_lower_bound_s(problem: Problem, ppsa_times_s: FloatArray) -> float:
+    """Section VI's bound: (MST of centres / v_f + sum of PPSA times - r/v_f) / m."""
+    fleet = problem.fleet
+    centres = mst_length(problem.xy_m)
+    total = (
+        centres / fleet.horizontal_speed_m_s
+        + float(np.sum(ppsa_times_s))
+        - problem.disk_radius_m / fleet.horizontal_speed_m_s
+    )
+    return total / fleet.vehicles

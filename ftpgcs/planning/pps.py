@@ -1,0 +1,158 @@
+"""PPS: how a copter flies, dives and hovers inside one sensor's cylinder (the paper's Algorithm 1).
+
+By the paper's Lemma 1 an optimal visit flies from the entry point b along the radius towards
+the disk's centre for a depth x, dives straight down by w, hovers, and comes back the same way.
+Its cost as a function of (x, w) only depends on the sensor's data V, not on where b is, so
+one table of the grid serves every sensor of a problem.
+
+Grid quantities (x = t*dx along the radius, w = depth of the dive below h):
+
+- T[t, l]      travel time of the round trip: 2x/v_f + 2w/v_h
+- D_out[t, l]  data gathered on that round trip, every small piece counted at its outer
+               (farther, slower) end: a lower bound on the true data. This is the paper's V_{t,l}.
+- D_in[t, l]   the same with every piece counted at its inner (nearer, faster) end: an upper
+               bound on the true data.
+- C[t, l]      the rate while hovering at the node.
+
+PPSA takes the best node with D_out (an upper bound of that node's true cost, so a plan that
+is feasible as written); ``pps_lower_bound`` takes, over every cell, travel to the cell's near
+corner and data and rate at its far corner: no visit of any shape can do better.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ftpgcs.planning.problem import Problem
+from ftpgcs.planning.radio import rate
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PpsGrid:
+    """The node tables of one grid over (x, w) for one problem's r, h, h0, speeds and radio."""
+
+    x_m: FloatArray  # (T,) horizontal depth from the entry point
+    w_m: FloatArray  # (L,) dive depth below the cruise altitude
+    travel_s: FloatArray  # (T, L)
+    data_out: FloatArray  # (T, L)
+    data_in: FloatArray  # (T, L)
+    rate: FloatArray  # (T, L)
+
+    @classmethod
+    def build(cls, problem: Problem, x_m: FloatArray, w_m: FloatArray) -> PpsGrid:
+        fleet, radio = problem.fleet, problem.radio
+        r, h = problem.disk_radius_m, fleet.cruise_alt_m
+        vf, vh = fleet.horizontal_speed_m_s, fleet.vertical_speed_m_s
+        rho = r - x_m  # distance from the disk's centre
+        alt = h - w_m
+        c = rate(np.sqrt(rho[:, None] ** 2 + alt[None, :] ** 2), radio)  # (T, L)
+        dx = np.diff(x_m)
+        dw = np.diff(w_m)
+        c_top = c[:, 0]
+        # Horizontal round trip to node t: pieces k < t, at rho_k (outer) or rho_{k+1} (inner).
+        h_out = np.concatenate([[0.0], np.cumsum(2.0 * dx / vf * c_top[:-1])])
+        h_in = np.concatenate([[0.0], np.cumsum(2.0 * dx / vf * c_top[1:])])
+        # Vertical round trip at column t down to node l: pieces j < l, at w_j or w_{j+1}.
+        zeros = np.zeros((len(x_m), 1))
+        v_out = np.concatenate([zeros, np.cumsum(2.0 * dw / vh * c[:, :-1], axis=1)], axis=1)
+        v_in = np.concatenate([zeros, np.cumsum(2.0 * dw / vh * c[:, 1:], axis=1)], axis=1)
+        travel = 2.0 * x_m[:, None] / vf + 2.0 * w_m[None, :] / vh
+        return cls(x_m, w_m, travel, h_out[:, None] + v_out, h_in[:, None] + v_in, c)
+
+
+def paper_grid(problem: Problem, grid_n: int | None = None) -> PpsGrid:
+    """Algorithm 1's grid: delta = r/(6n) along the radius, eta = delta*v_h/v_f down the dive.
+
+    The last dive step is the remainder h - h0 - (tau-1)*eta, so the deepest node sits at h0.
+    The pseudo-code's rate and time at l = tau use h - tau*eta, which lies below h0; we follow
+    the geometry of Fig. 3 (node tau is at h0) instead.
+    """
+    fleet = problem.fleet
+    n = problem.n if grid_n is None else grid_n
+    r = problem.disk_radius_m
+    delta = r / (6 * n)
+    eta = delta / fleet.horizontal_speed_m_s * fleet.vertical_speed_m_s
+    span = fleet.cruise_alt_m - fleet.min_alt_m
+    tau = math.ceil(span / eta - 1e-9)
+    x = np.arange(6 * n + 1) * delta
+    x[-1] = r
+    w = np.minimum(np.arange(tau + 1) * eta, span)
+    return PpsGrid.build(problem, x, w)
+
+
+def uniform_grid(problem: Problem, cells_x: int, cells_w: int) -> PpsGrid:
+    """A grid with a fixed number of cells, whatever the number of sensors."""
+    fleet = problem.fleet
+    x = np.linspace(0.0, problem.disk_radius_m, cells_x + 1)
+    w = np.linspace(0.0, fleet.cruise_alt_m - fleet.min_alt_m, cells_w + 1)
+    return PpsGrid.build(problem, x, w)
+
+
+@dataclass(frozen=True)
+class PpsSolution:
+    """Per sensor: where and how long to hover, and the visit's cost in the PPS model."""
+
+    depth_m: FloatArray  # x: horizontal distance from the entry point towards the centre
+    dive_m: FloatArray  # w: depth of the dive below the cruise altitude
+    hover_s: FloatArray
+    time_s: FloatArray  # E_phi^i = 2x/v_f + 2w/v_h + hover_s
+    flight_data: FloatArray  # data the round trip gathers (PPSA's V_{t,l})
+
+
+def ppsa(problem: Problem, grid: PpsGrid | None = None) -> PpsSolution:
+    """Algorithm 1 for every sensor: the best grid node with in-flight data counted low.
+
+    A node whose round trip alone gathers V (the pseudo-code's E = M) is not a candidate:
+    PPSA always hovers, and t = l = 0 (hover at the entry point) is always available.
+    """
+    g = paper_grid(problem) if grid is None else grid
+    inv_rate = 1.0 / g.rate
+    base = g.travel_s - g.data_out * inv_rate  # E = base + V / C where data_out < V
+    n = problem.n
+    best = np.zeros(n, dtype=np.int64)
+    time = np.zeros(n)
+    for i, v in enumerate(problem.data):
+        cost = np.where(g.data_out < v, base + v * inv_rate, np.inf)
+        k = int(np.argmin(cost))
+        best[i], time[i] = k, cost.flat[k]
+    t, l = np.unravel_index(best, g.rate.shape)
+    flight = g.data_out[t, l]
+    hover = (problem.data - flight) * inv_rate[t, l]
+    return PpsSolution(g.x_m[t], g.w_m[l], hover, time, flight)
+
+
+def pps_lower_bound(problem: Problem, grid: PpsGrid | None = None) -> FloatArray:
+    """Per sensor, a time no visit of its cylinder that gathers all its data can beat.
+
+    Over every cell [x_t, x_t+1] x [w_l, w_l+1]: travel to the near corner, plus the hover
+    still needed with the data and the rate of the far corner (both only grow inward and
+    downward). It rests on the paper's Lemma 1 (an optimal visit is a radial round trip with
+    one dive); it is valid for any grid, and tight to about 2*dx/v_f + 2*dw/v_h.
+    """
+    g = uniform_grid(problem, 400, 400) if grid is None else grid
+    near = g.travel_s[:-1, :-1]
+    far_data = g.data_in[1:, 1:]
+    far_inv_rate = 1.0 / g.rate[1:, 1:]
+    out = np.empty(problem.n)
+    for i, v in enumerate(problem.data):
+        out[i] = float(np.min(near + np.maximum(v - far_data, 0.0) * far_inv_rate))
+    return out
+
+
+def pps_upper_bound(problem: Problem, grid: PpsGrid) -> FloatArray:
+    """Per sensor, the best true cost over the grid's nodes, hover or not: a brute-force search.
+
+    Each node's plan is feasible with its in-flight data counted low, so its cost is at least
+    the optimum; with a fine grid this is the "fine search" that Theorem 2 compares PPSA with.
+    """
+    inv_rate = 1.0 / grid.rate
+    out = np.empty(problem.n)
+    for i, v in enumerate(problem.data):
+        out[i] = float(np.min(grid.travel_s + np.maximum(v - grid.data_out, 0.0) * inv_rate))
+    return out

@@ -1,0 +1,178 @@
+"""The planning problem in local metres: sensors, their radio, and the fleet, each self-validating.
+
+Coordinates are metres east / north of the base station and up from the (flat) ground at the
+base, which is the origin. Validation happens in ``__post_init__`` and raises ScenarioError
+naming the field, so a Problem that exists is one the planners can trust.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from ftpgcs.errors import ScenarioError
+
+
+def _finite(name: str, value: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ScenarioError(f"must be a number, got {value!r}", field=name)
+    if not math.isfinite(value):
+        raise ScenarioError(f"must be a finite number, got {value!r}", field=name)
+
+
+def _positive(name: str, value: float) -> None:
+    _finite(name, value)
+    if value <= 0:
+        raise ScenarioError(f"must be > 0, got {value!r}", field=name)
+
+
+@dataclass(frozen=True)
+class Radio:
+    """Every sensor's link: C(d) = W/2 * log2(1 + gamma0 / d**alpha), usable within range_m (R)."""
+
+    range_m: float
+    bandwidth: float
+    ref_snr_db: float
+    path_loss_exponent: float
+
+    def __post_init__(self) -> None:
+        _positive("radio.range_m", self.range_m)
+        _positive("radio.bandwidth", self.bandwidth)
+        _finite("radio.ref_snr_db", self.ref_snr_db)
+        _finite("radio.path_loss_exponent", self.path_loss_exponent)
+        if not 2.0 <= self.path_loss_exponent < 4.0:
+            raise ScenarioError(
+                f"must be in [2, 4), got {self.path_loss_exponent!r}",
+                field="radio.path_loss_exponent",
+            )
+
+    @property
+    def ref_snr(self) -> float:
+        """gamma0 as a linear power ratio."""
+        return float(10.0 ** (self.ref_snr_db / 10.0))
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """m identical copters: cruise altitude h, lowest dive altitude h0, speeds v_f and v_h."""
+
+    vehicles: int
+    cruise_alt_m: float
+    min_alt_m: float
+    horizontal_speed_m_s: float
+    vertical_speed_m_s: float
+
+    def __post_init__(self) -> None:
+        if isinstance(self.vehicles, bool) or not isinstance(self.vehicles, numbers.Integral):
+            raise ScenarioError(
+                f"must be a whole number, got {self.vehicles!r}", field="fleet.vehicles"
+            )
+        object.__setattr__(self, "vehicles", int(self.vehicles))
+        if self.vehicles < 1:
+            raise ScenarioError(f"must be >= 1, got {self.vehicles}", field="fleet.vehicles")
+        _positive("fleet.cruise_alt_m", self.cruise_alt_m)
+        _positive("fleet.min_alt_m", self.min_alt_m)
+        _positive("fleet.horizontal_speed_m_s", self.horizontal_speed_m_s)
+        _positive("fleet.vertical_speed_m_s", self.vertical_speed_m_s)
+        if self.min_alt_m >= self.cruise_alt_m:
+            raise ScenarioError(
+                f"must be below fleet.cruise_alt_m ({self.cruise_alt_m}), got {self.min_alt_m}",
+                field="fleet.min_alt_m",
+            )
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """One ground sensor holding ``data`` units (the unit of radio.bandwidth times seconds)."""
+
+    id: str
+    east_m: float
+    north_m: float
+    data: float
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or not self.id:
+            raise ScenarioError(f"must be a non-empty string, got {self.id!r}", field="sensor id")
+        try:
+            _finite("east_m", self.east_m)
+            _finite("north_m", self.north_m)
+            _positive("data", self.data)
+        except ScenarioError as error:
+            raise ScenarioError(error.problem, field=error.field, sensor=self.id) from None
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A whole instance: the paper's (S, V, R, W, gamma0, alpha, m, h, h0, v_f, v_h, s0 = origin)."""
+
+    radio: Radio
+    fleet: Fleet
+    sensors: tuple[Sensor, ...]
+
+    def __post_init__(self) -> None:
+        if not self.sensors:
+            raise ScenarioError("there are no sensors", field="sensors")
+        if self.fleet.cruise_alt_m >= self.radio.range_m:
+            raise ScenarioError(
+                f"must be below radio.range_m ({self.radio.range_m}) so that the data-collection "
+                f"disk has a radius, got {self.fleet.cruise_alt_m}",
+                field="fleet.cruise_alt_m",
+            )
+        seen: set[str] = set()
+        for sensor in self.sensors:
+            if sensor.id in seen:
+                raise ScenarioError("the id is used twice", sensor=sensor.id)
+            seen.add(sensor.id)
+        self._check_disjoint()
+
+    def _check_disjoint(self) -> None:
+        # The paper assumes disjoint data-collection disks; touching (distance exactly 2r) is
+        # allowed. A k-d tree keeps this O(n log n) for fields of many thousand sensors.
+        limit = 2.0 * self.disk_radius_m
+        pairs = cKDTree(self.xy_m).query_pairs(limit * (1 - 1e-12), output_type="ndarray")
+        if len(pairs):
+            d = np.hypot(*(self.xy_m[pairs[:, 0]] - self.xy_m[pairs[:, 1]]).T)
+            i, j = pairs[int(np.argmin(d))]
+            a, b = self.sensors[int(i)].id, self.sensors[int(j)].id
+            raise ScenarioError(
+                f"the data-collection disks of sensors {a!r} and {b!r} overlap: they are "
+                f"{float(d.min()):.2f} m apart, less than 2r = {limit:.2f} m "
+                f"(r = sqrt(R^2 - h^2)); the paper's model needs disjoint disks",
+                field="sensors",
+            )
+
+    @property
+    def n(self) -> int:
+        return len(self.sensors)
+
+    @property
+    def disk_radius_m(self) -> float:
+        """r = sqrt(R^2 - h^2), the radius of every data-collection disk at cruise altitude."""
+        return math.sqrt(self.radio.range_m**2 - self.fleet.cruise_alt_m**2)
+
+    @cached_property
+    def xy_m(self) -> NDArray[np.float64]:
+        """Sensor positions as an (n, 2) array of east, north metres."""
+        return np.array([(s.east_m, s.north_m) for s in self.sensors], dtype=float)
+
+    @cached_property
+    def data(self) -> NDArray[np.float64]:
+        """V_i for every sensor, as an (n,) array."""
+        return np.array([s.data for s in self.sensors], dtype=float)
+
+    def with_vehicles(self, vehicles: int) -> Problem:
+        """The same field flown by another number of copters."""
+        fleet = Fleet(
+            vehicles,
+            self.fleet.cruise_alt_m,
+            self.fleet.min_alt_m,
+            self.fleet.horizontal_speed_m_s,
+            self.fleet.vertical_speed_m_s,
+        )
+        return Problem(self.radio, fleet, self.sensors)

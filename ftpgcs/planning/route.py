@@ -1,0 +1,61 @@
+"""A vehicle's route as stops (waypoints and sensor visits), and the legs that fly it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from ftpgcs.planning.plan import Leg, LegKind, Point
+from ftpgcs.planning.problem import Fleet
+
+_SAME_M = 1e-6
+
+
+@dataclass(frozen=True)
+class Stop:
+    """A point at the cruise altitude to pass over; with a sensor, a visit that serves it.
+
+    A visit dives straight down to ``hover_alt_m`` (no dive when it equals the cruise
+    altitude), hovers ``hover_s`` (none when 0), and climbs back.
+    """
+
+    east_m: float
+    north_m: float
+    sensor: int | None = None
+    hover_alt_m: float | None = None
+    hover_s: float = 0.0
+
+
+def legs_for(stops: Sequence[Stop], fleet: Fleet) -> tuple[Leg, ...]:
+    """Take off at the base, fly the stops in order at cruise altitude, return, land.
+
+    A route with no stops is a vehicle that stays on the ground: no legs at all.
+    """
+    if not stops:
+        return ()
+    h = fleet.cruise_alt_m
+    legs: list[Leg] = [Leg(LegKind.TAKEOFF, (0.0, 0.0, 0.0), (0.0, 0.0, h))]
+    here: Point = (0.0, 0.0, h)
+    for stop in stops:
+        top: Point = (stop.east_m, stop.north_m, h)
+        if math.dist(here, top) > _SAME_M:
+            legs.append(Leg(LegKind.TRANSIT, here, top))
+        here = top
+        if stop.sensor is None:
+            continue
+        alt = h if stop.hover_alt_m is None else stop.hover_alt_m
+        low: Point = (stop.east_m, stop.north_m, alt)
+        dives = h - alt > _SAME_M
+        if dives:
+            legs.append(Leg(LegKind.DIVE, top, low, sensor=stop.sensor))
+        if stop.hover_s > 0.0:
+            at = low if dives else top
+            legs.append(Leg(LegKind.HOVER, at, at, hover_s=stop.hover_s, sensor=stop.sensor))
+        if dives:
+            legs.append(Leg(LegKind.CLIMB, low, top, sensor=stop.sensor))
+    home: Point = (0.0, 0.0, h)
+    if math.dist(here, home) > _SAME_M:
+        legs.append(Leg(LegKind.RETURN, here, home))
+    legs.append(Leg(LegKind.LAND, home, (0.0, 0.0, 0.0)))
+    return tuple(legs)

@@ -1,0 +1,451 @@
+"""Reads a scenario TOML file (base station, radio, fleet, sensors) into a validated Scenario."""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import io
+import json
+import math
+import os
+import reprlib
+import tomllib
+from collections.abc import Callable, Collection, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ftpgcs.errors import ScenarioError
+from ftpgcs.geodesy import LocalFrame, check_origin
+from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
+
+_TOP_KEYS = ("name", "base", "radio", "fleet", "sensors", "sensors_file")
+_BASE_KEYS = ("lat", "lon", "alt_amsl_m")
+_RADIO_KEYS = ("range_m", "bandwidth", "ref_snr_db", "path_loss_exponent")
+_FLEET_KEYS = (
+    "vehicles",
+    "cruise_alt_m",
+    "min_alt_m",
+    "horizontal_speed_m_s",
+    "vertical_speed_m_s",
+)
+_LOCAL_KEYS = ("east_m", "north_m")
+_GEO_KEYS = ("lat", "lon")
+_SENSOR_KEYS = ("id", *_LOCAL_KEYS, *_GEO_KEYS, "data")
+
+# Values in messages are shortened so that a whole table pasted in the wrong place stays readable.
+_short = reprlib.Repr()
+_short.maxstring = _short.maxother = 40
+_repr = _short.repr
+
+
+@dataclass(frozen=True)
+class Base:
+    """The base station s0: where every tour starts and ends, and the origin of the local frame."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+
+    def __post_init__(self) -> None:
+        check_origin(self.lat_deg, self.lon_deg, self.alt_amsl_m)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named planning problem together with the base station that anchors it on the Earth."""
+
+    name: str
+    base: Base
+    problem: Problem
+    frame: LocalFrame
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Read and check the scenario TOML file at ``path``.
+
+    Every problem with the file raises one ScenarioError naming the field (``fleet.vehicles``,
+    ``sensors[2].data``, counting sensors from 0) and, where known, the sensor; its ``source``
+    is the file at fault (the sensors file for errors inside it, with ``:line`` for a CSV).
+    Sensor ids may be strings or whole numbers, which become strings (``7`` becomes ``"7"``);
+    a sensor without one is ``"sK"``, K counting from 1 in file order. Sensors given by lat/lon
+    are on the field, at the base's altitude, and become east/north through the base's frame.
+    """
+    source = os.fspath(path)
+    try:
+        return _load(Path(source))
+    except ScenarioError as error:
+        if error.source is None:
+            raise error.with_source(source) from None
+        raise
+
+
+def _load(path: Path) -> Scenario:
+    doc = _read_toml(path)
+    _check_keys(doc, _TOP_KEYS, "")
+
+    name = doc.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(f"must be a non-empty string, got {_repr(name)}", field="name")
+
+    base_table = _table(doc, "base")
+    _check_keys(base_table, _BASE_KEYS, "base.")
+    base = Base(
+        *(_number(_required(base_table, key, "base."), f"base.{key}") for key in _BASE_KEYS)
+    )
+    frame = LocalFrame(base.lat_deg, base.lon_deg, base.alt_amsl_m)
+
+    radio_table = _table(doc, "radio")
+    _check_keys(radio_table, _RADIO_KEYS, "radio.")
+    radio = Radio(
+        *(_number(_required(radio_table, k, "radio."), f"radio.{k}") for k in _RADIO_KEYS)
+    )
+
+    fleet_table = _table(doc, "fleet")
+    _check_keys(fleet_table, _FLEET_KEYS, "fleet.")
+    vehicles = _whole(_required(fleet_table, "vehicles", "fleet."), "fleet.vehicles")
+    speeds_and_altitudes = (
+        _number(_required(fleet_table, key, "fleet."), f"fleet.{key}") for key in _FLEET_KEYS[1:]
+    )
+    fleet = Fleet(vehicles, *speeds_and_altitudes)
+
+    entries, sensors_source = _sensor_entries(doc, path.parent)
+    sensors = _sensors(entries, frame)
+    try:
+        problem = Problem(radio, fleet, sensors)
+    except ScenarioError as error:
+        # Duplicate ids, overlapping disks or no sensors at all are fixed in the sensors file.
+        if sensors_source is not None and (error.sensor is not None or error.field == "sensors"):
+            raise error.with_source(sensors_source) from None
+        raise
+    return Scenario(name, base, problem, frame)
+
+
+# --- Reading files -----------------------------------------------------------------------------
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise ScenarioError("file not found") from None
+    except IsADirectoryError:
+        raise ScenarioError("is a directory, not a file") from None
+    except OSError as error:
+        raise ScenarioError(f"cannot read the file: {error.strerror or error}") from None
+
+
+def _read_text(path: Path) -> str:
+    # utf-8-sig: spreadsheet programs often start CSV exports with a byte-order mark.
+    try:
+        return _read_bytes(path).decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise ScenarioError(f"is not UTF-8 text: {error}") from None
+
+
+def _read_toml(path: Path) -> dict[str, object]:
+    text = _read_text(path)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(f"not valid TOML: {error}") from None
+
+
+# --- Checking keys and values ------------------------------------------------------------------
+
+
+def _check_keys(table: Mapping[str, object], known: Collection[str], prefix: str) -> None:
+    # Unknown keys are reported before missing ones: a typo causes both, and the unknown key
+    # is the one that tells the user what to fix.
+    for key in table:
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f"did you mean {close[0]!r}?" if close else f"known keys: {', '.join(known)}"
+            raise ScenarioError(f"unknown key; {hint}", field=f"{prefix}{key}")
+
+
+def _required(table: Mapping[str, object], key: str, prefix: str) -> object:
+    if key not in table:
+        raise ScenarioError("missing required key", field=f"{prefix}{key}")
+    return table[key]
+
+
+def _table(doc: Mapping[str, object], key: str) -> Mapping[str, object]:
+    value = _required(doc, key, "")
+    if not isinstance(value, dict):
+        raise ScenarioError(f"must be a table [{key}], got {_repr(value)}", field=key)
+    return value
+
+
+def _number(value: object, field: str) -> float:
+    # bool is an int in Python, but `vehicles = true` is a mistake, not the number 1.
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(f"must be a number, got {_repr(value)}", field=field)
+    if not math.isfinite(value):
+        raise ScenarioError(f"must be a finite number, got {value!r}", field=field)
+    return float(value)
+
+
+def _whole(value: object, field: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f"must be a whole number, got {_repr(value)}", field=field)
+    return value
+
+
+def _sensor_id(value: object, field: str) -> str:
+    if isinstance(value, int) and not isinstance(value, bool):
+        return str(value)
+    if not isinstance(value, str) or not value:
+        raise ScenarioError(
+            f"must be a non-empty string or a whole number, got {_repr(value)}", field=field
+        )
+    return value
+
+
+# --- Sensors -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Entry:
+    """One sensor as written, before a lat/lon becomes east/north, and where it was written."""
+
+    id: str
+    position: tuple[float, float]  # (east_m, north_m), or (lat_deg, lon_deg) when geographic
+    geographic: bool
+    data: float
+    source: str | None  # None: the scenario file itself
+    field_of: Callable[[str], str]  # a key's name in error messages, e.g. "sensors[2].data"
+
+
+def _sensor_entries(doc: Mapping[str, object], directory: Path) -> tuple[list[_Entry], str | None]:
+    """The sensors as written, and the sensors file they came from (None: the TOML itself)."""
+    if "sensors" in doc and "sensors_file" in doc:
+        raise ScenarioError(
+            "give either [[sensors]] tables or sensors_file, not both", field="sensors_file"
+        )
+    if "sensors" in doc:
+        return _toml_entries(doc["sensors"]), None
+    if "sensors_file" not in doc:
+        raise ScenarioError(
+            "missing: give [[sensors]] tables or sensors_file = a .csv or .geojson file",
+            field="sensors",
+        )
+    name = doc["sensors_file"]
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(f"must be a file name, got {_repr(name)}", field="sensors_file")
+    path = directory / name
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".geojson", ".json"):
+        raise ScenarioError(
+            f"must end in .csv, .geojson or .json, got {name!r}", field="sensors_file"
+        )
+    try:
+        text = _read_text(path)
+    except ScenarioError as error:
+        raise ScenarioError(f"{path}: {error.problem}", field="sensors_file") from None
+    if suffix == ".csv":
+        return _csv_entries(text, str(path)), str(path)
+    return _geojson_entries(text, str(path)), str(path)
+
+
+def _entry(
+    item: Mapping[str, object],
+    position: int,
+    source: str | None,
+    field_of: Callable[[str], str],
+) -> _Entry:
+    """Check one sensor's keys and values; ``position`` counts from 1 and names unnamed sensors."""
+    sensor_id = None
+    try:
+        sensor_id = _sensor_id(item["id"], field_of("id")) if "id" in item else f"s{position}"
+        local = [key for key in _LOCAL_KEYS if key in item]
+        geo = [key for key in _GEO_KEYS if key in item]
+        if local and geo:
+            raise ScenarioError(
+                "give either east_m and north_m or lat and lon, not both", field=field_of(geo[0])
+            )
+        if not local and not geo:
+            raise ScenarioError(
+                "missing; a sensor needs east_m and north_m, or lat and lon",
+                field=field_of("east_m"),
+            )
+        keys = _GEO_KEYS if geo else _LOCAL_KEYS
+        for key in (*keys, "data"):
+            if key not in item:
+                raise ScenarioError("missing required key", field=field_of(key))
+        first, second, data = (_number(item[key], field_of(key)) for key in (*keys, "data"))
+        if geo and not -90.0 <= first <= 90.0:
+            raise ScenarioError(
+                f"must be in [-90, 90] degrees, got {first!r}", field=field_of("lat")
+            )
+        if geo and not -180.0 <= second <= 180.0:
+            raise ScenarioError(
+                f"must be in [-180, 180] degrees, got {second!r}", field=field_of("lon")
+            )
+    except ScenarioError as error:
+        raise ScenarioError(
+            error.problem, field=error.field, sensor=sensor_id, source=source
+        ) from None
+    return _Entry(sensor_id, (first, second), bool(geo), data, source, field_of)
+
+
+def _sensors(entries: list[_Entry], frame: LocalFrame) -> tuple[Sensor, ...]:
+    xy = np.array([entry.position for entry in entries], dtype=float).reshape(-1, 2)
+    geo = np.array([entry.geographic for entry in entries], dtype=bool)
+    if geo.any():
+        # One vectorised call: a field of many thousand sensors converts in milliseconds.
+        east, north, _ = frame.to_local(xy[geo, 0], xy[geo, 1])
+        xy[geo] = np.column_stack([east, north])
+    sensors = []
+    for entry, (east_m, north_m) in zip(entries, xy, strict=True):
+        try:
+            sensors.append(Sensor(entry.id, float(east_m), float(north_m), entry.data))
+        except ScenarioError as error:
+            field = entry.field_of(error.field) if error.field else None
+            raise ScenarioError(
+                error.problem, field=field, sensor=entry.id, source=entry.source
+            ) from None
+    return tuple(sensors)
+
+
+def _toml_entries(value: object) -> list[_Entry]:
+    if not isinstance(value, list):
+        raise ScenarioError(
+            f"must be an array of tables ([[sensors]]), got {_repr(value)}", field="sensors"
+        )
+    entries = []
+    for index, item in enumerate(value):
+        prefix = f"sensors[{index}]."
+        if not isinstance(item, dict):
+            raise ScenarioError(f"must be a table, got {_repr(item)}", field=prefix[:-1])
+        _check_keys(item, _SENSOR_KEYS, prefix)
+        entries.append(_entry(item, index + 1, None, _prefixed(prefix)))
+    return entries
+
+
+def _prefixed(prefix: str) -> Callable[[str], str]:
+    return lambda key: prefix + key
+
+
+def _csv_entries(text: str, source: str) -> list[_Entry]:
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header = next(reader, None)
+    if header is None:
+        raise ScenarioError(
+            "the file is empty; expected a header such as id,lat,lon,data", source=source
+        )
+    columns = [cell.strip() for cell in header]
+    _check_columns(columns, f"{source}:1")
+    entries: list[_Entry] = []
+    for row in reader:
+        if not any(cell.strip() for cell in row):
+            continue  # blank lines, often one at the end of the file
+        where = f"{source}:{reader.line_num}"
+        if len(row) != len(columns):
+            raise ScenarioError(
+                f"has {len(row)} cells but the header has {len(columns)} columns", source=where
+            )
+        cells = {column: cell.strip() for column, cell in zip(columns, row, strict=True)}
+        sensor = cells.get("id") or f"s{len(entries) + 1}"
+        item: dict[str, object] = {
+            column: cell if column == "id" else _csv_number(cell, column, sensor, where)
+            for column, cell in cells.items()
+        }
+        entries.append(_entry(item, len(entries) + 1, where, lambda key: key))
+    return entries
+
+
+def _check_columns(columns: list[str], where: str) -> None:
+    for column in columns:
+        if columns.count(column) > 1:
+            raise ScenarioError(f"column {column!r} appears twice", field="header", source=where)
+        if column not in _SENSOR_KEYS:
+            close = difflib.get_close_matches(column, _SENSOR_KEYS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(f"unknown column {column!r}{hint}", field="header", source=where)
+    expected = "expected id,lat,lon,data or id,east_m,north_m,data (id is optional)"
+    local = [c for c in _LOCAL_KEYS if c in columns]
+    geo = [c for c in _GEO_KEYS if c in columns]
+    if local and geo:
+        raise ScenarioError(
+            f"has both east_m/north_m and lat/lon columns; {expected}", field="header", source=where
+        )
+    for column in (*(_GEO_KEYS if geo else _LOCAL_KEYS), "data"):
+        if column not in columns:
+            raise ScenarioError(
+                f"missing column {column!r}; {expected}", field="header", source=where
+            )
+
+
+def _csv_number(cell: str, column: str, sensor: str, where: str) -> float:
+    try:
+        return float(cell)
+    except ValueError:
+        raise ScenarioError(
+            f"must be a number, got {_repr(cell)}", field=column, sensor=sensor, source=where
+        ) from None
+
+
+def _geojson_entries(text: str, source: str) -> list[_Entry]:
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise ScenarioError(
+            f"not valid JSON: {error.msg} (at line {error.lineno}, column {error.colno})",
+            source=source,
+        ) from None
+    if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":
+        kind = doc.get("type") if isinstance(doc, dict) else doc
+        raise ScenarioError(
+            f"must be a GeoJSON FeatureCollection, got {_repr(kind)}", field="type", source=source
+        )
+    features = doc.get("features")
+    if not isinstance(features, list):
+        raise ScenarioError(
+            f"must be an array of features, got {_repr(features)}", field="features", source=source
+        )
+    return [_geojson_entry(feature, index, source) for index, feature in enumerate(features)]
+
+
+def _geojson_entry(feature: object, index: int, source: str) -> _Entry:
+    at = f"features[{index}]"
+
+    def fail(problem: str, field: str) -> ScenarioError:
+        return ScenarioError(problem, field=f"{at}.{field}", source=source)
+
+    if not isinstance(feature, dict) or feature.get("type") != "Feature":
+        raise ScenarioError(
+            f"must be a GeoJSON Feature, got {_repr(feature)}", field=at, source=source
+        )
+    geometry = feature.get("geometry")
+    if not isinstance(geometry, dict) or geometry.get("type") != "Point":
+        kind = geometry.get("type") if isinstance(geometry, dict) else geometry
+        raise fail(f"must be a Point, got {_repr(kind)}", "geometry.type")
+    coordinates = geometry.get("coordinates")
+    if not isinstance(coordinates, list) or len(coordinates) not in (2, 3):
+        raise fail(
+            f"must be [lon, lat] or [lon, lat, alt], got {_repr(coordinates)}",
+            "geometry.coordinates",
+        )
+    properties = feature.get("properties")
+    if properties is None:
+        properties = {}
+    if not isinstance(properties, dict):
+        raise fail(f"must be an object, got {_repr(properties)}", "properties")
+    # Other properties are left alone: GIS tools export many. The altitude, if any, is ignored
+    # because the field is flat at the base's altitude. RFC 7946 puts a feature's id beside its
+    # properties, many tools put it inside; both are read.
+    item: dict[str, object] = {"lon": coordinates[0], "lat": coordinates[1]}
+    if "data" in properties:
+        item["data"] = properties["data"]
+    if "id" in properties or "id" in feature:
+        item["id"] = properties.get("id", feature.get("id"))
+
+    def field_of(key: str) -> str:
+        index_of = {"lon": 0, "lat": 1}
+        if key in index_of:
+            return f"{at}.geometry.coordinates[{index_of[key]}] ({key})"
+        return f"{at}.properties.{key}"
+
+    return _entry(item, index + 1, source, field_of)

@@ -1,0 +1,55 @@
+"""Shared fixtures: named problems built in code, and a random-instance strategy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
+
+PAPER_RADIO = Radio(range_m=100.0, bandwidth=2.0, ref_snr_db=80.0, path_loss_exponent=3.0)
+
+
+def paper_fleet(vehicles: int = 1, **overrides: float) -> Fleet:
+    """The paper's Fig. 7 fleet: h = 60, h0 = 10, v_f = 10, v_h = 2."""
+    values: dict[str, float] = {
+        "cruise_alt_m": 60.0,
+        "min_alt_m": 10.0,
+        "horizontal_speed_m_s": 10.0,
+        "vertical_speed_m_s": 2.0,
+    }
+    values.update(overrides)
+    return Fleet(vehicles, **values)  # type: ignore[arg-type]
+
+
+def make_problem(
+    xy: list[tuple[float, float]] | np.ndarray,
+    data: list[float] | np.ndarray,
+    vehicles: int = 1,
+    radio: Radio = PAPER_RADIO,
+    **fleet: float,
+) -> Problem:
+    sensors = tuple(
+        Sensor(f"s{i + 1}", float(x), float(y), float(v))
+        for i, ((x, y), v) in enumerate(zip(xy, data, strict=True))
+    )
+    return Problem(radio, paper_fleet(vehicles, **fleet), sensors)
+
+
+def random_field(
+    rng: np.random.Generator, n: int, size_m: float = 2000.0, gap_m: float = 160.0
+) -> np.ndarray:
+    """n points in a square, at least gap_m apart (disks of r = 80 m stay disjoint)."""
+    pts: list[np.ndarray] = []
+    while len(pts) < n:
+        p = rng.uniform(0.0, size_m, 2)
+        if all(np.hypot(*(p - q)) >= gap_m for q in pts):
+            pts.append(p)
+    return np.array(pts)
+
+
+@pytest.fixture
+def small_problem() -> Problem:
+    """Five sensors around the base, Fig. 7's radio and fleet, three copters."""
+    xy = [(300.0, 100.0), (600.0, 450.0), (200.0, 700.0), (-400.0, 300.0), (-250.0, -500.0)]
+    return make_problem(xy, [1.5, 2.0, 40.0, 2.5, 3.0], vehicles=3)
