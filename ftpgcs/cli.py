@@ -66,6 +66,7 @@ def _cmd_bench_paper(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         out_dir=Path(args.out),
         progress=progress,
+        base=args.base,
     )
     print(file=sys.stderr)
     print(paper.summary(csv_path))
@@ -97,6 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--seed", type=int, default=2024)
     bp.add_argument("--jobs", type=int, default=2)
     bp.add_argument("--out", default="bench-out")
+    bp.add_argument(
+        "--base",
+        default="corner",
+        choices=["corner", "centre"],
+        help="where the base station sits in the 2000 m field (default: corner)",
+    )
     bp.set_defaults(func=_cmd_bench_paper)
     return parser
 

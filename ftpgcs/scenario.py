@@ -62,6 +62,10 @@ class Scenario:
     frame: LocalFrame
 
 
+MAX_FIELD_RADIUS_M = 100_000.0
+"""How far from the base a sensor may be."""
+
+
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     """Read and check the scenario TOML file at ``path``.
 
@@ -299,6 +303,16 @@ def _sensors(entries: list[_Entry], frame: LocalFrame) -> tuple[Sensor, ...]:
         xy[geo] = np.column_stack([east, north])
     sensors = []
     for entry, (east_m, north_m) in zip(entries, xy, strict=True):
+        distance_m = float(np.hypot(east_m, north_m))
+        if distance_m > MAX_FIELD_RADIUS_M:
+            # A local frame (and a copter's range) stop making sense far out; this is most
+            # often a sign slip in lat/lon.
+            raise ScenarioError(
+                f"is {distance_m / 1000:.0f} km from the base; fields reach at most "
+                f"{MAX_FIELD_RADIUS_M / 1000:.0f} km (check the signs of lat and lon)",
+                sensor=entry.id,
+                source=entry.source,
+            )
         try:
             sensors.append(Sensor(entry.id, float(east_m), float(north_m), entry.data))
         except ScenarioError as error:

@@ -42,7 +42,7 @@ def _algorithm1_by_hand(V: float, n: int, R: float, h: float, h0: float, vf: flo
                 continue  # E = M
             depth = h - alt(l)
             E = 2 * (t * delta / vf + depth / vh) + (V - got) / C(t, l)
-            if E < best[0]:
+            if best[0] > E:
                 best = (E, t, l, got)
     E, t, l, got = best
     return E, t * delta, h - alt(l), got
@@ -93,8 +93,12 @@ def test_theorem_2_ppsa_is_within_r_over_n_vf_of_a_fine_search(
     data: float, n: int, h: float, h0_frac: float, vf: float, vh: float
 ) -> None:
     p = make_problem(
-        [(0.0, 0.0)], [data], cruise_alt_m=h, min_alt_m=h * h0_frac,
-        horizontal_speed_m_s=vf, vertical_speed_m_s=vh,
+        [(0.0, 0.0)],
+        [data],
+        cruise_alt_m=h,
+        min_alt_m=h * h0_frac,
+        horizontal_speed_m_s=vf,
+        vertical_speed_m_s=vh,
     )
     r = p.disk_radius_m
     s = ppsa(p, paper_grid(p, grid_n=n))

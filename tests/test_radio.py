@@ -23,8 +23,9 @@ def test_rate_matches_the_formula() -> None:
 
 
 def test_hover_gathers_rate_times_duration() -> None:
-    got = leg_data((30.0, 40.0, 20.0), (30.0, 40.0, 20.0), 7.5, np.zeros((1, 2)), PAPER_RADIO,
-                   r, H0, H)
+    got = leg_data(
+        (30.0, 40.0, 20.0), (30.0, 40.0, 20.0), 7.5, np.zeros((1, 2)), PAPER_RADIO, r, H0, H
+    )
     assert got[0] == pytest.approx(float(rate(math.sqrt(2500 + 400), PAPER_RADIO)) * 7.5)
 
 
@@ -43,8 +44,9 @@ def test_horizontal_leg_through_a_cylinder_matches_quad() -> None:
 
 def test_vertical_dive_matches_quad() -> None:
     # A dive from h to h0 at 25 m from the sensor, at 2 m/s.
-    got = leg_data((25.0, 0.0, H), (25.0, 0.0, H0), 25.0, np.zeros((1, 2)), PAPER_RADIO,
-                   r, H0, H)[0]
+    got = leg_data((25.0, 0.0, H), (25.0, 0.0, H0), 25.0, np.zeros((1, 2)), PAPER_RADIO, r, H0, H)[
+        0
+    ]
     expected = quad(lambda z: float(rate(math.hypot(25.0, z), PAPER_RADIO)), H0, H)[0] / 2.0
     assert got == pytest.approx(expected, rel=1e-9)
 
@@ -52,7 +54,9 @@ def test_vertical_dive_matches_quad() -> None:
 def test_nothing_is_gathered_outside_the_cylinder() -> None:
     sensors = np.array([[0.0, 0.0]])
     # Passing at 85 m horizontally: outside the 80 m disk.
-    assert leg_data((-300.0, 85.0, H), (300.0, 85.0, H), 60.0, sensors, PAPER_RADIO, r, H0, H)[0] == 0
+    assert (
+        leg_data((-300.0, 85.0, H), (300.0, 85.0, H), 60.0, sensors, PAPER_RADIO, r, H0, H)[0] == 0
+    )
     # Hovering below h0 is outside the cylinder (the paper's model has no data there).
     assert leg_data((0.0, 0.0, 5.0), (0.0, 0.0, 5.0), 10.0, sensors, PAPER_RADIO, r, H0, H)[0] == 0
     # A take-off climb through the cylinder only counts from h0 up.

@@ -584,3 +584,13 @@ def test_geojson_feature_id_beside_the_properties_is_used(tmp_path):
     sensors = load_scenario(with_sensors_file(tmp_path, "s.geojson")).problem.sensors
 
     assert [s.id for s in sensors] == ["17"]
+
+
+def test_a_sensor_far_from_the_base_is_refused_as_a_likely_sign_slip(tmp_path):
+    # lon -149 instead of 149: the sensor would sit on the other side of the Earth.
+    path = write(
+        tmp_path, HEAD + "[[sensors]]\nid = 'far'\nlat = -35.36\nlon = -149.16\ndata = 1\n"
+    )
+    error = refused(path)
+    assert error.sensor == "far"
+    assert "km from the base" in str(error) and "signs of lat and lon" in str(error)

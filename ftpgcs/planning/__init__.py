@@ -8,8 +8,8 @@ from ftpgcs.planning.solve import ALGORITHMS, plan
 __all__ = [
     "ALGORITHMS",
     "Evaluation",
-    "FlightPlan",
     "Fleet",
+    "FlightPlan",
     "Leg",
     "LegKind",
     "Problem",

@@ -10,6 +10,7 @@ hovers. Each copter then flies base -> the visits of its piece -> base.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,7 +55,9 @@ def _virtual_line(tour: SingleTour, fleet: Fleet) -> tuple[list[_Move | _Visit],
         alt = h if stop.hover_alt_m is None else stop.hover_alt_m
         vertical = (h - alt) / vh * vf
         hover = stop.hover_s * vf
-        visit = _Visit(stop, pos, pos + vertical, pos + vertical + hover, pos + 2 * vertical + hover)
+        visit = _Visit(
+            stop, pos, pos + vertical, pos + vertical + hover, pos + 2 * vertical + hover
+        )
         items.append(visit)
         pos = visit.end_m
     back = _Move(here, (0.0, 0.0), pos)
@@ -86,15 +89,18 @@ def split_tour(tour: SingleTour, fleet: Fleet, vehicles: int) -> list[list[Stop]
     cuts = [0.0] + [_snap(k * total / vehicles, items) for k in range(1, vehicles)] + [total]
     vf = fleet.horizontal_speed_m_s
     routes: list[list[Stop]] = []
-    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+    for a, b in itertools.pairwise(cuts):
         stops: list[Stop] = []
         for item in items:
             if not isinstance(item, _Visit):
                 continue
             if min(b, item.end_m) - max(a, item.dive_from_m) <= _EPS_M:
                 continue
-            hover_m = max(min(b, item.climb_from_m) - max(a, item.hover_from_m), 0.0)
             s = item.stop
-            stops.append(Stop(s.east_m, s.north_m, s.sensor, s.hover_alt_m, hover_m / vf))
+            if a <= item.hover_from_m and item.climb_from_m <= b:
+                hover_s = s.hover_s  # the whole hover, not a length turned back into time
+            else:
+                hover_s = max(min(b, item.climb_from_m) - max(a, item.hover_from_m), 0.0) / vf
+            stops.append(Stop(s.east_m, s.north_m, s.sensor, s.hover_alt_m, hover_s))
         routes.append(stops)
     return routes

@@ -19,6 +19,11 @@ from ftpgcs.planning.tspn import TspnTour, solve_tspn
 
 FloatArray = NDArray[np.float64]
 
+EDGE_MARGIN_M = 0.5
+"""Hover points stay this far inside their disk, so that rounding coordinates to 1e-7 deg
+(about 1 cm) or a small position error never moves one out of the cylinder, where the model
+gathers nothing."""
+
 
 @dataclass(frozen=True)
 class SingleTour:
@@ -86,11 +91,14 @@ def ftpsa_tour(problem: Problem, pps: PpsSolution | None = None) -> SingleTour:
     entry = np.empty_like(centres)
     entry[tour.order] = entries_in_order
     h = problem.fleet.cruise_alt_m
+    margin = min(EDGE_MARGIN_M, r / 4)
     stops = []
     for i in tour.order.tolist():
         b = entry[i]
-        towards = (centres[i] - b) / r
-        q = b + solution.depth_m[i] * towards
+        outward = (b - centres[i]) / r
+        # PPSA's node at depth x sits r - x from the centre; never closer to the edge than the
+        # margin. Being nearer the centre only raises the rate, so PPSA's sums stay low.
+        q = centres[i] + min(r - solution.depth_m[i], r - margin) * outward
         stops.append(
             Stop(
                 float(q[0]),

@@ -80,9 +80,9 @@ def paper_grid(problem: Problem, grid_n: int | None = None) -> PpsGrid:
     eta = delta / fleet.horizontal_speed_m_s * fleet.vertical_speed_m_s
     span = fleet.cruise_alt_m - fleet.min_alt_m
     tau = math.ceil(span / eta - 1e-9)
-    x = np.arange(6 * n + 1) * delta
+    x: FloatArray = np.arange(6 * n + 1, dtype=np.float64) * delta
     x[-1] = r
-    w = np.minimum(np.arange(tau + 1) * eta, span)
+    w: FloatArray = np.minimum(np.arange(tau + 1) * eta, span).astype(np.float64)
     return PpsGrid.build(problem, x, w)
 
 

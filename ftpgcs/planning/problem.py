@@ -109,7 +109,7 @@ class Sensor:
 
 @dataclass(frozen=True)
 class Problem:
-    """A whole instance: the paper's (S, V, R, W, gamma0, alpha, m, h, h0, v_f, v_h, s0 = origin)."""
+    """A whole instance: the paper's S, V, R, W, gamma0, alpha, m, h, h0, v_f, v_h; s0 = origin."""
 
     radio: Radio
     fleet: Fleet

@@ -38,7 +38,7 @@ def rate(distance_m: ArrayLike, radio: Radio) -> FloatArray:
 def _clip_to_cylinder(
     start: FloatArray, end: FloatArray, sensor_xy: FloatArray, r_m: float, h0_m: float, h_m: float
 ) -> tuple[FloatArray, FloatArray]:
-    """Parameter interval [s0, s1] of the segment inside each sensor's cylinder (empty: s0 >= s1)."""
+    """Parameter interval [s0, s1] of the segment inside each sensor's cylinder (s0 >= s1: none)."""
     tol = 1e-9
     delta = end - start
     rel = start[None, :2] - sensor_xy  # (k, 2)

@@ -13,7 +13,7 @@ from ftpgcs.planning.evaluate import evaluate
 from ftpgcs.planning.ftpm import split_tour
 from ftpgcs.planning.ftpsa import ftpsa_tour
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, VehiclePlan
-from ftpgcs.planning.pps import ppsa
+from ftpgcs.planning.pps import FloatArray, pps_lower_bound, ppsa
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.radio import hover_rate
 from ftpgcs.planning.route import Stop, legs_for
@@ -38,11 +38,13 @@ def plan_ftpm_fleets(problem: Problem, fleet_sizes: Sequence[int]) -> dict[int, 
     """FTPM for several fleet sizes at once: PPSA and the FTPSA tour do not depend on m."""
     pps = ppsa(problem)
     tour = ftpsa_tour(problem, pps)
+    visit_bounds = pps_lower_bound(problem)
     plans = {}
     for m in fleet_sizes:
         sized = problem.with_vehicles(m)
         routes = split_tour(tour, sized.fleet, m)
-        plans[m] = certify(sized, "ftpm", routes, paper_lower_bound_s(sized, pps.time_s))
+        paper_bound = paper_lower_bound_s(sized, pps.time_s)
+        plans[m] = certify(sized, "ftpm", routes, paper_bound, visit_bounds)
     return plans
 
 
@@ -62,7 +64,11 @@ def plan(problem: Problem, algorithm: str = "ftpm") -> FlightPlan:
 
 
 def certify(
-    problem: Problem, algorithm: str, routes: Sequence[Sequence[Stop]], paper_bound_s: float
+    problem: Problem,
+    algorithm: str,
+    routes: Sequence[Sequence[Stop]],
+    paper_bound_s: float,
+    visit_bounds_s: FloatArray | None = None,
 ) -> FlightPlan:
     """Turn routes into legs, fly them in the evaluator, and make sure every byte is in.
 
@@ -111,7 +117,7 @@ def certify(
     return FlightPlan(
         algorithm,
         vehicles,
-        lower_bound_s(problem),
+        lower_bound_s(problem, visit_bounds_s),
         paper_bound_s,
         tuple(notes),
     )

@@ -17,6 +17,7 @@ bound of ``bounds.py`` so the gap is visible. No worst-case ratio is claimed.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,8 @@ from scipy.spatial import cKDTree
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+Distance = Callable[[int, int], float]
 
 _NEIGHBOURS = 10
 _EPS = 1e-9
@@ -84,8 +87,7 @@ def improve_order(xy: FloatArray, tour: list[int]) -> list[int]:
     return tour
 
 
-def _two_opt(tour: list[int], neigh: list[list[int]], d: object) -> bool:
-    dist = d  # a callable; typed loosely to keep the hot loop plain
+def _two_opt(tour: list[int], neigh: list[list[int]], dist: Distance) -> bool:
     n = len(tour)
     pos = [0] * n
     for i, c in enumerate(tour):
@@ -96,16 +98,16 @@ def _two_opt(tour: list[int], neigh: list[list[int]], d: object) -> bool:
         moved = False
         for i in range(n):
             a, b = tour[i], tour[(i + 1) % n]
-            dab = dist(a, b)  # type: ignore[operator]
+            dab = dist(a, b)
             for c in neigh[a]:
-                dac = dist(a, c)  # type: ignore[operator]
+                dac = dist(a, c)
                 if dac >= dab - _EPS:
                     break
                 j = pos[c]
                 e = tour[(j + 1) % n]
                 if c == b or e == a:
                     continue
-                delta = dac + dist(b, e) - dab - dist(c, e)  # type: ignore[operator]
+                delta = dac + dist(b, e) - dab - dist(c, e)
                 if delta < -_EPS:
                     # Reverse b..c (positions i+1..j, cyclically), the shorter side.
                     lo, hi = (i + 1) % n, j
@@ -119,8 +121,7 @@ def _two_opt(tour: list[int], neigh: list[list[int]], d: object) -> bool:
     return any_move
 
 
-def _or_opt(tour: list[int], neigh: list[list[int]], d: object) -> bool:
-    dist = d
+def _or_opt(tour: list[int], neigh: list[list[int]], dist: Distance) -> bool:
     any_move = False
     moved = True
     while moved:
@@ -134,7 +135,7 @@ def _or_opt(tour: list[int], neigh: list[list[int]], d: object) -> bool:
                 seg = [tour[(i + s) % n] for s in range(seg_len)]
                 p, q = tour[(i - 1) % n], tour[(i + seg_len) % n]
                 first, last = seg[0], seg[-1]
-                gain = dist(p, first) + dist(last, q) - dist(p, q)  # type: ignore[operator]
+                gain = dist(p, first) + dist(last, q) - dist(p, q)
                 if gain <= _EPS:
                     continue
                 best: tuple[float, int, bool] | None = None
@@ -146,9 +147,9 @@ def _or_opt(tour: list[int], neigh: list[list[int]], d: object) -> bool:
                         c_next = tour[(pos[c] + 1) % n]
                         if c_next in segset:
                             continue
-                        dcc = dist(c, c_next)  # type: ignore[operator]
-                        keep = dist(c, first) + dist(last, c_next) - dcc  # type: ignore[operator]
-                        flip = dist(c, last) + dist(first, c_next) - dcc  # type: ignore[operator]
+                        dcc = dist(c, c_next)
+                        keep = dist(c, first) + dist(last, c_next) - dcc
+                        flip = dist(c, last) + dist(first, c_next) - dcc
                         for cost, rev in ((keep, False), (flip, True)):
                             if cost < gain - _EPS and (best is None or cost < best[0]):
                                 best = (cost, c, rev)
@@ -164,9 +165,7 @@ def _or_opt(tour: list[int], neigh: list[list[int]], d: object) -> bool:
     return any_move
 
 
-def _best_on_circle(
-    a: FloatArray, b: FloatArray, c: FloatArray, r: float
-) -> FloatArray:
+def _best_on_circle(a: FloatArray, b: FloatArray, c: FloatArray, r: float) -> FloatArray:
     """Per row, the point of circle (c, r) minimising |a - p| + |p - b| (a, b outside)."""
     ta = np.arctan2(a[:, 1] - c[:, 1], a[:, 0] - c[:, 0])
     tb = np.arctan2(b[:, 1] - c[:, 1], b[:, 0] - c[:, 0])

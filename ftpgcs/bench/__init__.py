@@ -1,0 +1,1 @@
+"""Benchmarks that regenerate published results, run on demand through the CLI."""

@@ -1,0 +1,74 @@
+"""The command line as a user runs it: files written, tables printed, errors and exit codes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ftpgcs.cli import main
+from ftpgcs.formats.plan_json import read_plan
+from ftpgcs.planning.evaluate import evaluate
+from ftpgcs.scenario import load_scenario
+
+DATA = Path(__file__).parent / "data"
+
+
+def test_plan_writes_plan_json_and_prints_a_table(tmp_path: Path, capsys) -> None:
+    assert main(["plan", str(DATA / "small.toml"), "--out", str(tmp_path / "out")]) == 0
+    printed = capsys.readouterr().out
+    assert "scenario small: 4 sensors, 2 vehicles, algorithm ftpm" in printed
+    assert "longest mission" in printed
+    doc = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert len(doc["vehicles"]) == 2
+    times = [v["predicted_time_s"] for v in doc["vehicles"]]
+    assert doc["max_time_s"] == pytest.approx(max(times))
+    assert doc["min_time_s"] == pytest.approx(min(times))
+    assert 0 < doc["lower_bound_s"] <= doc["max_time_s"]
+    for v in doc["vehicles"]:
+        kinds = [leg["kind"] for leg in v["legs"]]
+        assert kinds[0] == "takeoff" and kinds[-1] == "land"
+        assert v["predicted_time_s"] == pytest.approx(sum(leg["duration_s"] for leg in v["legs"]))
+    assert {s["id"] for s in doc["sensors"]} == {"s1", "s2", "s3", "s4"}
+    assert all(s["collected"] >= s["data"] * (1 - 1e-9) for s in doc["sensors"])
+
+
+def test_plan_json_read_back_passes_the_evaluator(tmp_path: Path) -> None:
+    main(["plan", str(DATA / "small.toml"), "--out", str(tmp_path)])
+    scenario = load_scenario(DATA / "small.toml")
+    plan = read_plan(tmp_path / "plan.json", scenario.problem)
+    result = evaluate(scenario.problem, plan)
+    assert result.all_collected and result.violations == ()
+    assert list(result.vehicle_time_s) == pytest.approx(
+        [v.predicted_time_s for v in plan.vehicles], abs=1e-3
+    )
+
+
+def test_ftpsa_is_one_vehicle(tmp_path: Path) -> None:
+    main(["plan", str(DATA / "small.toml"), "--out", str(tmp_path), "--algorithm", "ftpsa"])
+    assert len(json.loads((tmp_path / "plan.json").read_text())["vehicles"]) == 1
+
+
+def test_a_bad_scenario_exits_2_with_one_line_and_writes_nothing(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text((DATA / "small.toml").read_text().replace("vehicles = 2", "vehicles = 0"))
+    out = tmp_path / "out"
+    run = subprocess.run(
+        [sys.executable, "-m", "ftpgcs", "plan", str(bad), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 2
+    assert run.stderr.strip().count("\n") == 0
+    assert "fleet.vehicles" in run.stderr and "Traceback" not in run.stderr
+    assert not out.exists()
+
+
+def test_an_unknown_algorithm_is_refused(capsys) -> None:
+    with pytest.raises(SystemExit) as caught:
+        main(["plan", str(DATA / "small.toml"), "--out", "x", "--algorithm", "nope"])
+    assert caught.value.code == 2
