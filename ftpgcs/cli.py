@@ -38,18 +38,56 @@ def _plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from ftpgcs.formats.plan_json import write_plan
+    from ftpgcs.formats.bundle import write_outputs
+    from ftpgcs.mission import Firmware, build_missions
     from ftpgcs.planning.solve import plan
     from ftpgcs.scenario import load_scenario
 
     scenario = load_scenario(Path(args.scenario))
-    result = plan(scenario.problem, args.algorithm)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a directory")
-    write_plan(out / "plan.json", result, scenario.problem, scenario.name)
+    result = plan(scenario.problem, args.algorithm)
+    missions = build_missions(result, scenario.problem, scenario.frame, Firmware(args.firmware))
+    written = write_outputs(out, scenario, result, missions)
     print(_plan_table(result, scenario.problem, scenario.name))
-    print(f"wrote {out / 'plan.json'}")
+    times = ", ".join(f"{t:.1f}" for t in missions.mission_time_s)
+    print(f"{args.firmware} missions as written (hovers rounded as stored): {times} s")
+    print(f"wrote {len(written)} files to {out}/: " + " ".join(p.name for p in written))
+    return 0
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from ftpgcs.formats.qgcplan import read_qgc_plan
+    from ftpgcs.formats.waypoints import read_waypoints
+    from ftpgcs.mission import Firmware, fly_missions
+    from ftpgcs.scenario import load_scenario
+
+    scenario = load_scenario(Path(args.scenario))
+    missions = []
+    for k, name in enumerate(args.files, start=1):
+        path = Path(name)
+        if path.suffix == ".plan":
+            firmware = None if args.firmware is None else Firmware(args.firmware)
+            missions.append(read_qgc_plan(path, k, firmware))
+        elif path.suffix == ".waypoints":
+            missions.append(read_waypoints(path, Firmware(args.firmware or "ardupilot"), k))
+        else:
+            raise InputError(f"{path}: expected a .waypoints or .plan file")
+    result = fly_missions(missions, scenario.frame, scenario.problem)
+    for k, (name, time_s) in enumerate(zip(args.files, result.vehicle_time_s, strict=True)):
+        served = int((result.collected[k] > 0).sum())
+        print(f"vehicle {k + 1}: {time_s:.1f} s, gathers from {served} sensors  ({name})")
+    for v in result.violations:
+        print(f"violation: {v}")
+    short = result.short
+    for i in short:
+        sensor = scenario.problem.sensors[i]
+        print(f"short: sensor {sensor.id!r} gets {result.fraction[i]:.1%} of its data")
+    if short or result.violations:
+        print(f"the missions do not collect every sensor's data ({len(short)} short)")
+        return 1
+    print(f"all {scenario.problem.n} sensors' data collected; longest mission {result.max_time_s:.1f} s")
     return 0
 
 
@@ -84,11 +122,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("plan", help="plan a scenario and write the flight plan")
+    p = sub.add_parser("plan", help="plan a scenario; write the plan and every vehicle's mission")
     p.add_argument("scenario", help="scenario TOML file")
-    p.add_argument("--out", required=True, help="directory for plan.json")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="directory for plan.json, vehicle-K.waypoints/.plan, plan.geojson, plan.png",
+    )
     p.add_argument("--algorithm", default="ftpm", choices=sorted(ALGORITHMS))
+    p.add_argument("--firmware", default="ardupilot", choices=["ardupilot", "px4"])
     p.set_defaults(func=_cmd_plan)
+
+    c = sub.add_parser(
+        "check", help="fly mission files in the model: does every sensor's data get collected?"
+    )
+    c.add_argument("scenario", help="scenario TOML file the missions were made for")
+    c.add_argument("files", nargs="+", help="vehicle missions (.waypoints or .plan), in order")
+    c.add_argument("--firmware", choices=["ardupilot", "px4"], default=None,
+                   help="how to read .waypoints (default ardupilot); .plan files say it themselves")
+    c.set_defaults(func=_cmd_check)
 
     b = sub.add_parser("bench", help="benchmarks run on demand")
     bsub = b.add_subparsers(dest="bench", required=True)
@@ -100,9 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--out", default="bench-out")
     bp.add_argument(
         "--base",
-        default="corner",
+        default="centre",
         choices=["corner", "centre"],
-        help="where the base station sits in the 2000 m field (default: corner)",
+        help="where the base station sits in the 2000 m field (default: centre)",
     )
     bp.set_defaults(func=_cmd_bench_paper)
     return parser

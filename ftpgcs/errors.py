@@ -6,7 +6,9 @@ message; the CLI prints ``str(error)`` on one line and exits with ``error.exit_c
     FtpgcsError                 exit 1: an internal failure that is not the user's doing
     ├── InputError              exit 2: bad input (a scenario, a file, a URL, an option)
     │   └── ScenarioError       a scenario file, or one of its sensors, is invalid
-    └── PlanningError           exit 1: the planner could not produce a valid plan
+    ├── PlanningError           exit 1: the planner could not produce a valid plan
+    └── LinkError               exit 3: a link or a vehicle failed (which one, and why)
+        └── MissionTransferError  an upload or download failed: the vehicle, the step, the ACK
 """
 
 from __future__ import annotations
@@ -62,3 +64,24 @@ class ScenarioError(InputError):
 
 class PlanningError(FtpgcsError):
     """The planner failed to produce a plan that collects every sensor's data."""
+
+
+class LinkError(FtpgcsError):
+    """A link could not be opened, or a vehicle on it failed; exit status 3."""
+
+    exit_code = 3
+
+
+class MissionTransferError(LinkError):
+    """A mission upload, download or verification failed.
+
+    >>> str(MissionTransferError(2, "upload", "vehicle answered MISSION_ACK INVALID_SEQUENCE"))
+    'vehicle 2: upload: vehicle answered MISSION_ACK INVALID_SEQUENCE'
+    """
+
+    def __init__(self, sysid: int, step: str, reason: str, ack: str | None = None) -> None:
+        self.sysid = sysid
+        self.step = step
+        self.reason = reason
+        self.ack = ack
+        super().__init__(f"vehicle {sysid}: {step}: {reason}")

@@ -72,3 +72,40 @@ def test_an_unknown_algorithm_is_refused(capsys) -> None:
     with pytest.raises(SystemExit) as caught:
         main(["plan", str(DATA / "small.toml"), "--out", "x", "--algorithm", "nope"])
     assert caught.value.code == 2
+
+
+def test_plan_writes_every_vehicles_mission_files(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "out"
+    assert main(["plan", str(DATA / "small.toml"), "--out", str(out), "--firmware", "px4"]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(
+        ["plan.json", "plan.geojson", "plan.png"]
+        + [f"vehicle-{k}.{ext}" for k in (1, 2) for ext in ("waypoints", "plan")]
+    )
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["firmware"] == "px4"
+    for v in doc["vehicles"]:
+        assert v["mission_time_s"] == pytest.approx(v["predicted_time_s"], abs=0.2 * 4)
+    assert "px4 missions as written" in capsys.readouterr().out
+    assert not list(out.glob(".*.tmp"))  # nothing half-written left behind
+
+
+def test_check_says_whether_mission_files_collect_everything(tmp_path: Path, capsys) -> None:
+    main(["plan", str(DATA / "small.toml"), "--out", str(tmp_path)])
+    capsys.readouterr()
+    files = [str(tmp_path / f"vehicle-{k}.waypoints") for k in (1, 2)]
+    assert main(["check", str(DATA / "small.toml"), *files]) == 0
+    assert "all 4 sensors' data collected" in capsys.readouterr().out
+    # One vehicle's file alone leaves the other vehicle's sensors short: exit 1, named.
+    assert main(["check", str(DATA / "small.toml"), files[0]]) == 1
+    printed = capsys.readouterr().out
+    assert "short: sensor" in printed and "do not collect" in printed
+    plans = [str(tmp_path / f"vehicle-{k}.plan") for k in (1, 2)]
+    assert main(["check", str(DATA / "small.toml"), *plans]) == 0
+
+
+def test_check_refuses_a_file_it_cannot_read(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "x.waypoints"
+    bad.write_text("QGC WPL 110\n0 1 0 16\n")
+    assert main(["check", str(DATA / "small.toml"), str(bad)]) == 2
+    assert "line 2" in capsys.readouterr().err

@@ -39,12 +39,15 @@ def test_every_sensors_data_is_collected_and_the_moves_are_legal(
     assert plan.notes == ()  # the in-flight estimate was low enough: nothing needed repair
     assert len(plan.vehicles) == m
     assert [v.predicted_time_s for v in plan.vehicles] == pytest.approx(result.vehicle_time_s)
-    # Every sensor gets a visit; hovers split between copters add up to PPSA's hover.
+    # Hovers follow formula (14): never longer than PPSA's (which counts flight data low),
+    # and a sensor with a hover gets exactly its data, not more.
     hover = np.zeros(n)
     for v in plan.vehicles:
         for leg in v.hovers():
             hover[leg.sensor] += leg.hover_s
-    assert hover == pytest.approx(ppsa(p).hover_s, rel=1e-9, abs=1e-9)
+    assert np.all(hover <= ppsa(p).hover_s * (1 + 1e-5) + 1e-9)
+    hovered = hover > 0
+    assert result.total[hovered] == pytest.approx(p.data[hovered], rel=1e-5)
     assert plan.lower_bound_s <= plan.max_time_s + 1e-9
     # Theorem 4: E <= (3 + eps) E* + 3r/v_f; with E* >= our lower bound, eps = 0 is asserted.
     assert plan.max_time_s <= 3 * plan.lower_bound_s + 3 * p.disk_radius_m / VF
@@ -74,8 +77,9 @@ def test_a_lone_sensor_is_flown_straight_out_and_back() -> None:
     r = p.disk_radius_m
     plan = plan_ftpsa(p)
     pps = ppsa(p)
-    expected = 2 * H / VH + 2 * (1000.0 - r) / VF + pps.time_s[0]
-    assert plan.max_time_s == pytest.approx(expected, rel=1e-9)
+    # FTPSA flies PPSA's path; its hover shrinks to what the real path leaves (formula 14).
+    as_ppsa_says = 2 * H / VH + 2 * (1000.0 - r) / VF + pps.time_s[0]
+    assert as_ppsa_says - pps.hover_s[0] <= plan.max_time_s <= as_ppsa_says + 1e-9
     best_visit = pps_lower_bound(p, uniform_grid(p, 800, 400))[0]
     optimum_at_least = 2 * H / VH + 2 * (1000.0 - r) / VF + best_visit
     assert plan.max_time_s <= optimum_at_least + r / VF  # Theorem 2 inside Theorem 3

@@ -410,7 +410,7 @@ def run(
     *,
     xs: Sequence[float] | None = None,
     series: Sequence[SeriesValue] | None = None,
-    base: Base = "corner",
+    base: Base = "centre",
 ) -> Path:
     """Plan ``instances`` seeded fields for every point of Fig. ``fig``; write CSVs and a PNG.
 

@@ -8,6 +8,7 @@ from typing import Any
 
 from ftpgcs.errors import InputError
 from ftpgcs.formats.atomic import write_text
+from ftpgcs.mission import FleetMissions
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, VehiclePlan
 from ftpgcs.planning.problem import Problem
 
@@ -18,20 +19,27 @@ VERSION = 1
 def _leg_json(leg: Leg, problem: Problem) -> dict[str, Any]:
     return {
         "kind": str(leg.kind),
-        "start_m": [round(c, 4) for c in leg.start],
-        "end_m": [round(c, 4) for c in leg.end],
-        "duration_s": round(leg.duration_s(problem.fleet), 6),
-        "hover_s": round(leg.hover_s, 6),
+        # Full precision: hovers are fitted to the data, and rounding would leave it short.
+        "start_m": [float(c) for c in leg.start],
+        "end_m": [float(c) for c in leg.end],
+        "duration_s": leg.duration_s(problem.fleet),
+        "hover_s": float(leg.hover_s),
         "sensor": None if leg.sensor is None else problem.sensors[leg.sensor].id,
     }
 
 
-def plan_to_json(plan: FlightPlan, problem: Problem, scenario_name: str = "") -> dict[str, Any]:
+def plan_to_json(
+    plan: FlightPlan,
+    problem: Problem,
+    scenario_name: str = "",
+    missions: FleetMissions | None = None,
+) -> dict[str, Any]:
+    """The document; with ``missions``, each vehicle also says its mission's time as written."""
     total = [0.0] * problem.n
     for v in plan.vehicles:
         for i, amount in v.collected.items():
             total[i] += amount
-    return {
+    doc: dict[str, Any] = {
         "format": FORMAT,
         "version": VERSION,
         "scenario": scenario_name,
@@ -45,7 +53,7 @@ def plan_to_json(plan: FlightPlan, problem: Problem, scenario_name: str = "") ->
         "vehicles": [
             {
                 "vehicle": k + 1,
-                "predicted_time_s": round(v.predicted_time_s, 6),
+                "predicted_time_s": float(v.predicted_time_s),
                 "legs": [_leg_json(leg, problem) for leg in v.legs],
                 "collected": {
                     problem.sensors[i].id: round(amount, 9)
@@ -65,11 +73,30 @@ def plan_to_json(plan: FlightPlan, problem: Problem, scenario_name: str = "") ->
             for i, s in enumerate(problem.sensors)
         ],
     }
+    if missions is not None:
+        doc["firmware"] = str(missions.missions[0].firmware) if missions.missions else None
+        for entry, mission, time_s in zip(
+            doc["vehicles"], missions.missions, missions.mission_time_s, strict=True
+        ):
+            # The mission as the autopilot stores it: whole-second hovers on ArduCopter,
+            # hovers refitted to the rounded coordinates, unneeded ones left out.
+            entry["mission_time_s"] = float(time_s)
+            entry["mission_items"] = len(mission.items)
+    return doc
+
+
+def plan_json_text(
+    plan: FlightPlan,
+    problem: Problem,
+    scenario_name: str = "",
+    missions: FleetMissions | None = None,
+) -> str:
+    doc = plan_to_json(plan, problem, scenario_name, missions)
+    return json.dumps(doc, indent=1, allow_nan=False) + "\n"
 
 
 def write_plan(path: Path, plan: FlightPlan, problem: Problem, scenario_name: str = "") -> None:
-    text = json.dumps(plan_to_json(plan, problem, scenario_name), indent=1, allow_nan=False)
-    write_text(path, text + "\n")
+    write_text(path, plan_json_text(plan, problem, scenario_name))
 
 
 def read_plan(path: Path, problem: Problem) -> FlightPlan:

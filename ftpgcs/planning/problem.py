@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -168,11 +168,13 @@ class Problem:
 
     def with_vehicles(self, vehicles: int) -> Problem:
         """The same field flown by another number of copters."""
-        fleet = Fleet(
-            vehicles,
-            self.fleet.cruise_alt_m,
-            self.fleet.min_alt_m,
-            self.fleet.horizontal_speed_m_s,
-            self.fleet.vertical_speed_m_s,
+        return Problem(self.radio, replace(self.fleet, vehicles=vehicles), self.sensors)
+
+    def with_speeds(self, horizontal_speed_m_s: float, vertical_speed_m_s: float) -> Problem:
+        """The same field flown at other speeds."""
+        fleet = replace(
+            self.fleet,
+            horizontal_speed_m_s=horizontal_speed_m_s,
+            vertical_speed_m_s=vertical_speed_m_s,
         )
         return Problem(self.radio, fleet, self.sensors)

@@ -3,19 +3,16 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 
 import numpy as np
 
-from ftpgcs.errors import PlanningError
 from ftpgcs.planning.bounds import lower_bound_s, paper_lower_bound_s
-from ftpgcs.planning.evaluate import evaluate
 from ftpgcs.planning.ftpm import split_tour
 from ftpgcs.planning.ftpsa import ftpsa_tour
-from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, VehiclePlan
+from ftpgcs.planning.hovers import fit_hovers
+from ftpgcs.planning.plan import FlightPlan, Leg, VehiclePlan
 from ftpgcs.planning.pps import FloatArray, pps_lower_bound, ppsa
 from ftpgcs.planning.problem import Problem
-from ftpgcs.planning.radio import hover_rate
 from ftpgcs.planning.route import Stop, legs_for
 
 Planner = Callable[[Problem], FlightPlan]
@@ -70,56 +67,38 @@ def certify(
     paper_bound_s: float,
     visit_bounds_s: FloatArray | None = None,
 ) -> FlightPlan:
-    """Turn routes into legs, fly them in the evaluator, and make sure every byte is in.
+    """Turn routes into legs, set the hovers by formula (14), and fly them in the evaluator.
 
-    The planners count in-flight data low, so a shortfall should not happen; where the model
-    is stretched (a base under a disk) the hover that serves the sensor is lengthened to
-    cover it, and the plan says so in its notes. A sensor nobody hovers at is an error.
+    A hover the flight legs make unnecessary stays in the plan at 0 s: the mission builder
+    may need it once coordinates are rounded to what an autopilot stores.
+
+    The hovers come out no longer than the planner's, which counted in-flight data low.
+    Where the model is stretched (a base under a disk) a hover may have to grow; the plan
+    says so in its notes. A sensor left short with nobody hovering there is an error.
     """
     fleet = problem.fleet
     legs = [list(legs_for(route, fleet)) for route in routes]
-    notes: list[str] = []
-    result = evaluate(problem, legs)
-    for i in result.short:
-        missing = float(result.required[i] - result.total[i])
-        best: tuple[float, int, int] | None = None
-        for k, vehicle_legs in enumerate(legs):
-            for j, leg in enumerate(vehicle_legs):
-                if leg.kind is LegKind.HOVER and leg.sensor == i:
-                    c = hover_rate(leg.start, problem.xy_m[i], problem.radio)
-                    if best is None or c > best[0]:
-                        best = (c, k, j)
-        if best is None:
-            raise PlanningError(
-                f"{algorithm}: sensor {problem.sensors[i].id!r} is {missing:.6g} short and no "
-                "vehicle hovers there"
-            )
-        c, k, j = best
-        leg = legs[k][j]
-        legs[k][j] = replace(leg, hover_s=leg.hover_s + missing / c * (1 + 1e-6))
-        notes.append(
-            f"hover at sensor {problem.sensors[i].id!r} lengthened by {missing / c:.3g} s "
-            "to cover a shortfall of the in-flight estimate"
-        )
-    if notes:
-        result = evaluate(problem, legs)
-        if result.short:
-            ids = ", ".join(problem.sensors[i].id for i in result.short)
-            raise PlanningError(f"{algorithm}: data still missing after repair: {ids}")
+    fitted = fit_hovers(problem, legs, keep_unneeded=True)
+    result = fitted.result
+    notes = tuple(
+        f"hover at sensor {problem.sensors[i].id!r} is longer than {algorithm} planned: "
+        "its in-flight estimate was high"
+        for i in fitted.lengthened
+    )
     vehicles = tuple(
         VehiclePlan(
             tuple(vehicle_legs),
             result.vehicle_time_s[k],
             {int(i): float(result.collected[k, i]) for i in np.flatnonzero(result.collected[k])},
         )
-        for k, vehicle_legs in enumerate(legs)
+        for k, vehicle_legs in enumerate(fitted.legs)
     )
     return FlightPlan(
         algorithm,
         vehicles,
         lower_bound_s(problem, visit_bounds_s),
         paper_bound_s,
-        tuple(notes),
+        notes,
     )
 
 

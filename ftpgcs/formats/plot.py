@@ -1,0 +1,360 @@
+"""plan.png: a map of a flight plan in local metres, for a person to check at a glance."""
+
+from __future__ import annotations
+
+import io
+import itertools
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import PatchCollection
+from matplotlib.colors import to_hex
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch
+from matplotlib.patheffects import withStroke
+
+from ftpgcs.formats.atomic import write_bytes
+from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point
+from ftpgcs.scenario import Scenario
+
+DPI = 100
+_MAP_IN = 7.5  # the map's longer side in inches; the legends go beside it
+_LEGEND_ROWS = 16  # vehicles per legend column, so 30 vehicles still fit beside the map
+_DISK_FACE = "#e3eef8"
+_DISK_EDGE = "#9dbbd9"
+
+
+def _palette() -> list[str]:
+    # tab20's dark shades are exactly tab10, so small fleets get tab10 and adjacent vehicles
+    # never share a hue; the light shades and then tab20b/tab20c (by shade) follow for big
+    # fleets. A vehicle keeps its colour whatever the fleet size.
+    colours: list[str] = []
+    for name, group in (("tab20", 2), ("tab20b", 4), ("tab20c", 4)):
+        table = [to_hex(c) for c in colormaps[name](np.arange(20))]
+        for shade in range(group):
+            colours.extend(table[shade::group])
+    return colours
+
+
+_PALETTE = _palette()
+
+
+def vehicle_colour(k: int, m: int) -> str:
+    """The "#rrggbb" colour of vehicle k (1-based) of m, the same in plan.png and the GeoJSON.
+
+    >>> vehicle_colour(1, 5), vehicle_colour(2, 5), vehicle_colour(11, 30)
+    ('#1f77b4', '#ff7f0e', '#aec7e8')
+    """
+    if not 1 <= k <= m:
+        raise ValueError(f"vehicle must be in [1, {m}], got {k}")
+    # Beyond 60 vehicles colours repeat; the track labels still tell them apart.
+    return _PALETTE[(k - 1) % len(_PALETTE)]
+
+
+def track_points(legs: tuple[Leg, ...] | list[Leg]) -> list[Point]:
+    """The points a vehicle flies through, in order: hovers add nothing, repeats are dropped.
+
+    Vertical legs (take-off, dive, climb, land) stay as two points with the same east/north.
+
+    >>> from ftpgcs.planning.plan import Leg, LegKind
+    >>> track_points([Leg(LegKind.TAKEOFF, (0, 0, 0), (0, 0, 60)),
+    ...               Leg(LegKind.HOVER, (0, 0, 60), (0, 0, 60), hover_s=3.0),
+    ...               Leg(LegKind.TRANSIT, (0, 0, 60), (5, 0, 60))])
+    [(0, 0, 0), (0, 0, 60), (5, 0, 60)]
+    """
+    points: list[Point] = []
+    for leg in legs:
+        if leg.kind is LegKind.HOVER:
+            continue
+        for point in (leg.start, leg.end):
+            if not points or points[-1] != point:
+                points.append(point)
+    return points
+
+
+def render_plot(scenario: Scenario, plan: FlightPlan) -> bytes:
+    """The PNG image of ``plan`` over ``scenario``'s field."""
+    problem = scenario.problem
+    m = len(plan.vehicles)
+    cruise_alt_m = problem.fleet.cruise_alt_m
+    r = problem.disk_radius_m
+    xy = problem.xy_m
+    extent = _extent(xy, r)
+    # The map's longer side is _MAP_IN; the figure follows the field's shape, so a long thin
+    # field does not float in white space. It stays tall enough for the legends.
+    width_m, height_m = extent[1] - extent[0], extent[3] - extent[2]
+    map_w_in = _MAP_IN * min(1.0, width_m / height_m)
+    map_h_in = max(_MAP_IN * min(1.0, height_m / width_m), 4.5)
+    columns = max(1, math.ceil(m / _LEGEND_ROWS))
+    legend_in = 2.4 * columns  # a first guess, corrected once the legends are laid out
+    figure = Figure(figsize=(map_w_in + 0.9 + legend_in, map_h_in + 0.9), dpi=DPI)
+    figure.set_layout_engine("constrained")
+    FigureCanvasAgg(figure)
+    ax, legend_ax = figure.subplots(1, 2, width_ratios=[map_w_in, legend_in])
+    legend_ax.set_axis_off()
+
+    ax.add_collection(
+        PatchCollection(
+            [Circle((s.east_m, s.north_m), r) for s in problem.sensors],
+            facecolor=_DISK_FACE,
+            edgecolor=_DISK_EDGE,
+            linewidth=0.8,
+            zorder=1,
+        )
+    )
+    ax.scatter(xy[:, 0], xy[:, 1], s=12, color="black", zorder=5)
+    # Ids are small and grey: they are for finding a sensor named in a report, not for reading.
+    small = max(5.0, 7.5 - problem.n / 40)
+    for s in problem.sensors:
+        ax.annotate(
+            s.id,
+            (s.east_m, s.north_m),
+            xytext=(3, 3),
+            textcoords="offset points",
+            fontsize=small,
+            color="#555555",
+            zorder=6,
+        )
+
+    longest = max(range(m), key=lambda k: plan.vehicles[k].predicted_time_s) if m else -1
+    vehicle_handles: list[Line2D] = []
+    for k, vehicle in enumerate(plan.vehicles, start=1):
+        colour = vehicle_colour(k, m)
+        points = np.array(track_points(vehicle.legs), dtype=float).reshape(-1, 3)
+        label = _vehicle_label(k, plan, k - 1 == longest)
+        (line,) = ax.plot(
+            points[:, 0], points[:, 1], color=colour, linewidth=1.6, zorder=3, label=label
+        )
+        if not vehicle.legs:
+            line.set_linestyle(":")
+        vehicle_handles.append(line)
+        _arrows(ax, points, colour)
+        _stops(ax, vehicle.legs, colour, cruise_alt_m)
+        _number(ax, points, k, colour)
+
+    ax.scatter(
+        [0.0], [0.0], marker="*", s=260, color="black", edgecolor="white", linewidth=0.8, zorder=7
+    )
+
+    _frame_axes(ax, extent)
+    ax.set_title(_title(scenario, plan), fontsize=10.5)
+
+    key = [
+        Line2D([], [], marker="*", markersize=13, color="black", linestyle="", label="base"),
+        Line2D([], [], marker="o", markersize=4, color="black", linestyle="", label="sensor"),
+        Patch(facecolor=_DISK_FACE, edgecolor=_DISK_EDGE, label=f"disk, r = {r:.0f} m"),
+        Line2D(
+            [],
+            [],
+            marker="o",
+            markersize=7,
+            markerfacecolor="white",
+            markeredgecolor="black",
+            linestyle="",
+            label=f"hover at cruise, {cruise_alt_m:.0f} m",
+        ),
+        Line2D(
+            [],
+            [],
+            marker="v",
+            markersize=8,
+            markerfacecolor="black",
+            markeredgecolor="white",
+            linestyle="",
+            label="dive (to altitude, hover)",
+        ),
+    ]
+    vehicles_legend = legend_ax.legend(
+        handles=vehicle_handles,
+        loc="upper left",
+        bbox_to_anchor=(0.0, 1.0),
+        borderaxespad=0.0,
+        fontsize=8,
+        ncols=columns,
+        title="predicted mission time",
+        title_fontsize=8.5,
+    )
+    legend_ax.add_artist(vehicles_legend)
+    key_legend = legend_ax.legend(
+        handles=key, loc="upper left", borderaxespad=0.0, fontsize=8, title="key"
+    )
+    # The legends' sizes are known only once laid out: then the legend column is made as wide
+    # as its widest legend, and the key goes just below the vehicles.
+    figure.draw_without_rendering()
+    widest_in = max(
+        legend.get_window_extent().width / figure.dpi for legend in (vehicles_legend, key_legend)
+    )
+    legend_in = widest_in + 0.1
+    gridspec = ax.get_gridspec()
+    assert gridspec is not None  # made by subplots above
+    gridspec.set_width_ratios([map_w_in, legend_in])
+    figure.set_size_inches(map_w_in + 0.9 + legend_in, map_h_in + 0.9)
+    figure.draw_without_rendering()
+    box = vehicles_legend.get_window_extent().transformed(legend_ax.transAxes.inverted())
+    key_legend.set_bbox_to_anchor((0.0, box.y0 - 0.03), transform=legend_ax.transAxes)
+
+    buffer = io.BytesIO()
+    # No software/version stamp, so that two files differ only where their pictures do.
+    figure.savefig(buffer, format="png", dpi=DPI, metadata={"Software": None})
+    return buffer.getvalue()
+
+
+def write_plot(path: str | os.PathLike[str], scenario: Scenario, plan: FlightPlan) -> None:
+    """Write the PNG of ``plan`` to ``path``; on failure no file or temporary file is left."""
+    write_bytes(Path(path), render_plot(scenario, plan))
+
+
+def _vehicle_label(k: int, plan: FlightPlan, longest: bool) -> str:
+    vehicle = plan.vehicles[k - 1]
+    if not vehicle.legs:
+        return f"vehicle {k}: grounded"
+    count = sum(1 for amount in vehicle.collected.values() if amount > 0)
+    noun = "sensor" if count == 1 else "sensors"
+    mark = " (longest)" if longest and len(plan.vehicles) > 1 else ""
+    return f"vehicle {k}: {vehicle.predicted_time_s:.0f} s, {count} {noun}{mark}"
+
+
+def _title(scenario: Scenario, plan: FlightPlan) -> str:
+    problem = scenario.problem
+    m = len(plan.vehicles)
+    first = (
+        f"{scenario.name}: {plan.algorithm}, {problem.n} sensors, "
+        f"{m} {'vehicle' if m == 1 else 'vehicles'}"
+    )
+    longest_s, bound_s = plan.max_time_s, plan.lower_bound_s
+    second = f"longest mission {longest_s:.0f} s, lower bound {bound_s:.0f} s"
+    if bound_s > 0:
+        second += f" (x{longest_s / bound_s:.2f})"
+    return f"{first}\n{second}"
+
+
+def _arrows(ax: Axes, points: np.ndarray, colour: str) -> None:
+    # One small arrowhead halfway along each long horizontal leg shows which way it is flown,
+    # which the line alone does not; short legs would only add clutter.
+    span_m = float(np.ptp(points[:, :2], axis=0).max()) if len(points) else 0.0
+    for a, b in itertools.pairwise(points):
+        length_m = math.hypot(b[0] - a[0], b[1] - a[1])
+        if length_m < max(1.0, 0.08 * span_m):
+            continue
+        middle = (a[:2] + b[:2]) / 2
+        tip = middle + (b[:2] - a[:2]) / length_m * min(0.01 * length_m, 1.0)
+        ax.annotate(
+            "",
+            xy=(float(tip[0]), float(tip[1])),
+            xytext=(float(middle[0]), float(middle[1])),
+            arrowprops={"arrowstyle": "-|>", "color": colour, "lw": 0, "mutation_scale": 14},
+            zorder=3,
+        )
+
+
+def _stops(ax: Axes, legs: tuple[Leg, ...], colour: str, cruise_alt_m: float) -> None:
+    """Mark where the vehicle stops to listen: hovers at the cruise altitude, and dives."""
+    hovers: list[tuple[Point, float]] = []
+    dives: list[tuple[Point, float]] = []
+    for j, leg in enumerate(legs):
+        after = legs[j + 1] if j + 1 < len(legs) else None
+        if leg.kind is LegKind.DIVE:
+            # A dive is marked even with a 0 s hover: the descent and climb gather the data.
+            held = after.hover_s if after is not None and after.kind is LegKind.HOVER else 0.0
+            dives.append((leg.end, held))
+            continue
+        # A hover after a dive is marked with the dive (1 mm below cruise is rounding). A 0 s
+        # hover is only a place the plan keeps in case one is needed, the data having come in
+        # flight: marking it would show a stop that is not flown.
+        at_cruise = leg.start[2] >= cruise_alt_m - 1e-3
+        if leg.kind is LegKind.HOVER and leg.hover_s > 0 and at_cruise:
+            hovers.append((leg.start, leg.hover_s))
+    if hovers:
+        ax.scatter(
+            [p[0] for p, _ in hovers],
+            [p[1] for p, _ in hovers],
+            s=38,
+            marker="o",
+            facecolor="white",
+            edgecolor=colour,
+            linewidth=1.6,
+            zorder=4,
+        )
+    if dives:
+        ax.scatter(
+            [p[0] for p, _ in dives],
+            [p[1] for p, _ in dives],
+            s=60,
+            marker="v",
+            color=colour,
+            edgecolor="black",
+            linewidth=0.7,
+            zorder=4,
+        )
+    # A rounded "0.0 s" next to a marker would read as a mistake, so short hovers say nothing.
+    labels = [(p, _seconds(held_s)) for p, held_s in hovers if held_s >= 0.05]
+    for p, held_s in dives:
+        labels.append((p, f"{p[2]:.0f} m" + (f", {_seconds(held_s)}" if held_s >= 0.05 else "")))
+    for p, text in labels:
+        ax.annotate(
+            text,
+            (p[0], p[1]),
+            xytext=(6, -10),
+            textcoords="offset points",
+            fontsize=6.5,
+            color="#333333",
+            path_effects=[withStroke(linewidth=2.0, foreground="white")],
+            zorder=8,
+        )
+
+
+def _seconds(duration_s: float) -> str:
+    return f"{duration_s:.0f} s" if duration_s >= 10 else f"{duration_s:.1f} s"
+
+
+def _number(ax: Axes, points: np.ndarray, k: int, colour: str) -> None:
+    # The vehicle's number at its farthest point from the base, where tracks have spread
+    # apart: with many vehicles colours alone are hard to match with the legend.
+    if len(points) < 2:
+        return
+    far = points[int(np.argmax(np.hypot(points[:, 0], points[:, 1])))]
+    red, green, blue = (int(colour[i : i + 2], 16) for i in (1, 3, 5))
+    # Dark text on light colours and white on dark ones, by the colour's luma (Rec. 601).
+    ink = "black" if 0.299 * red + 0.587 * green + 0.114 * blue > 150 else "white"
+    ax.annotate(
+        str(k),
+        (float(far[0]), float(far[1])),
+        xytext=(0, 9),
+        textcoords="offset points",
+        ha="center",
+        va="bottom",
+        fontsize=7,
+        fontweight="bold",
+        color=ink,
+        bbox={"boxstyle": "round,pad=0.2", "facecolor": colour, "edgecolor": "none"},
+        zorder=8,
+    )
+
+
+def _extent(xy: np.ndarray, r: float) -> tuple[float, float, float, float]:
+    """(east min, east max, north min, north max) of the map: base and disks, with a margin."""
+    east = np.append(xy[:, 0], 0.0)
+    north = np.append(xy[:, 1], 0.0)
+    margin = r * 1.25
+    return (
+        float(east.min()) - margin,
+        float(east.max()) + margin,
+        float(north.min()) - margin,
+        float(north.max()) + margin,
+    )
+
+
+def _frame_axes(ax: Axes, extent: tuple[float, float, float, float]) -> None:
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("east of the base (m)")
+    ax.set_ylabel("north of the base (m)")
+    ax.grid(True, color="#eeeeee", linewidth=0.6, zorder=0)
+    ax.set_axisbelow(True)

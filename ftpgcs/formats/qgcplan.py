@@ -1,0 +1,143 @@
+"""QGroundControl `.plan` (JSON): the mission with its planned home, cruise and hover speeds.
+
+QGroundControl keeps home apart, in ``plannedHomePosition``, so the items are the mission
+without ArduPilot's seq-0 home. MAVSDK's importer refuses a file without ``geoFence`` and
+``rallyPoints``, so both are written, empty.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from ftpgcs.errors import InputError
+from ftpgcs.formats.atomic import write_text
+from ftpgcs.mission import (
+    POSITIONAL,
+    Firmware,
+    MavCmd,
+    MavFrame,
+    Mission,
+    MissionItem,
+    deg_e7,
+    mission_from_items,
+)
+
+FIRMWARE_TYPE = {Firmware.ARDUPILOT: 3, Firmware.PX4: 12}  # MAV_AUTOPILOT
+VEHICLE_TYPE_QUADROTOR = 2
+_ALTITUDE_MODE = {int(MavFrame.GLOBAL_RELATIVE_ALT): 1, int(MavFrame.GLOBAL): 2}
+# QGroundControl's own defaults, shown where a mission read back does not say its speeds.
+_DEFAULT_SPEED_M_S = 5.0
+
+
+def _param(value: float) -> float | None:
+    return None if math.isnan(value) else float(value)
+
+
+def _simple_item(item: MissionItem, jump_id: int) -> dict[str, Any]:
+    positional = item.command in POSITIONAL
+    params = [item.param1, item.param2, item.param3, item.param4]
+    if positional:
+        params += [item.x / 1e7, item.y / 1e7, float(item.z)]
+    else:
+        params += [0.0, 0.0, 0.0]
+    out: dict[str, Any] = {
+        "type": "SimpleItem",
+        "autoContinue": bool(item.autocontinue),
+        "command": int(item.command),
+        "doJumpId": jump_id,
+        "frame": int(item.frame),
+        "params": [_param(p) for p in params],
+    }
+    if positional:
+        out["Altitude"] = float(item.z)
+        out["AltitudeMode"] = _ALTITUDE_MODE.get(int(item.frame), 1)
+        out["AMSLAltAboveTerrain"] = None
+    return out
+
+
+def plan_document(mission: Mission) -> dict[str, Any]:
+    speed = mission.horizontal_speed_m_s or _DEFAULT_SPEED_M_S
+    return {
+        "fileType": "Plan",
+        "version": 1,
+        "groundStation": "ftpgcs",
+        "mission": {
+            "version": 2,
+            "firmwareType": FIRMWARE_TYPE[mission.firmware],
+            "vehicleType": VEHICLE_TYPE_QUADROTOR,
+            "cruiseSpeed": speed,
+            "hoverSpeed": speed,
+            "globalPlanAltitudeMode": 1,
+            "plannedHomePosition": [
+                mission.home_lat_deg,
+                mission.home_lon_deg,
+                mission.home_alt_amsl_m,
+            ],
+            "items": [
+                _simple_item(item, k) for k, item in enumerate(mission.flight_items, start=1)
+            ],
+        },
+        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "rallyPoints": {"points": [], "version": 2},
+    }
+
+
+def qgc_plan_text(mission: Mission) -> str:
+    return json.dumps(plan_document(mission), indent=2, allow_nan=False) + "\n"
+
+
+def write_qgc_plan(path: Path, mission: Mission) -> None:
+    write_text(path, qgc_plan_text(mission))
+
+
+def read_qgc_plan(path: Path, vehicle: int = 1, firmware: Firmware | None = None) -> Mission:
+    """Read a .plan; the firmware comes from its firmwareType (3 ArduPilot, else PX4)."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as error:
+        raise InputError(f"{path}: cannot read: {error}") from None
+    except json.JSONDecodeError as error:
+        raise InputError(f"{path}: not JSON: {error}") from None
+    try:
+        if doc.get("fileType") != "Plan":
+            raise InputError(f"{path}: not a QGroundControl plan (fileType is not 'Plan')")
+        mission = doc["mission"]
+        if firmware is None:
+            firmware = Firmware.ARDUPILOT if mission.get("firmwareType") == 3 else Firmware.PX4
+        lat, lon, alt = (float(v) for v in mission["plannedHomePosition"])
+        home = MissionItem(
+            0, MavFrame.GLOBAL, MavCmd.NAV_WAYPOINT, 1, 1, x=deg_e7(lat), y=deg_e7(lon), z=alt
+        )
+        items = []
+        for k, raw in enumerate(mission["items"], start=1):
+            if raw.get("type") != "SimpleItem":
+                kind = raw.get("type")
+                raise InputError(f"{path}: mission item {k}: only SimpleItem is read, not {kind!r}")
+            params = [math.nan if p is None else float(p) for p in raw["params"]]
+            if len(params) != 7:
+                raise InputError(f"{path}: mission item {k}: params must hold 7 numbers")
+            positional = int(raw["command"]) in POSITIONAL
+            items.append(
+                MissionItem(
+                    k,
+                    int(raw["frame"]),
+                    int(raw["command"]),
+                    current=0,
+                    autocontinue=int(bool(raw.get("autoContinue", True))),
+                    param1=params[0],
+                    param2=params[1],
+                    param3=params[2],
+                    param4=params[3],
+                    x=deg_e7(params[4]) if positional else 0,
+                    y=deg_e7(params[5]) if positional else 0,
+                    z=params[6] if positional else 0.0,
+                )
+            )
+    except InputError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as error:
+        raise InputError(f"{path}: malformed plan: {error!r}") from None
+    return mission_from_items(vehicle, firmware, home, items, home_alt_amsl_m=alt)
