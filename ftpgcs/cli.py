@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ftpgcs.errors import FtpgcsError, InputError
+from ftpgcs.mission import Firmware, MavCmd, Mission
 from ftpgcs.planning.plan import FlightPlan, LegKind
 from ftpgcs.planning.problem import Problem
 
@@ -39,7 +40,7 @@ def _plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from ftpgcs.formats.bundle import write_outputs
-    from ftpgcs.mission import Firmware, build_missions
+    from ftpgcs.mission import build_missions
     from ftpgcs.planning.solve import plan
     from ftpgcs.scenario import load_scenario
 
@@ -54,7 +55,97 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     times = ", ".join(f"{t:.1f}" for t in missions.mission_time_s)
     print(f"{args.firmware} missions as written (hovers rounded as stored): {times} s")
     print(f"wrote {len(written)} files to {out}/: " + " ".join(p.name for p in written))
+    if not args.upload:
+        if args.start or args.watch:
+            raise InputError("--start and --watch need --upload")
+        return 0
+    return _upload(
+        args, list(missions.missions), Firmware(args.firmware), scenario.problem.fleet.cruise_alt_m
+    )
+
+
+def _parse_sysids(text: str | None) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        return [int(part) for part in text.split(",")]
+    except ValueError:
+        raise InputError(f"--sysids {text!r}: expected whole numbers separated by commas") from None
+
+
+def _upload(
+    args: argparse.Namespace, missions: list[Mission], firmware: Firmware, takeoff_alt_m: float
+) -> int:
+    from ftpgcs.console import ProgressBoard
+    from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
+
+    targets = fleet_targets(args.upload, len(missions), _parse_sysids(args.sysids))
+    board = ProgressBoard([t.vehicle for t in targets])
+    if args.backend == "mavsdk":
+        if args.start or getattr(args, "watch", False):
+            raise InputError("--start and --watch need the pymavlink backend")
+        from ftpgcs.link.mavsdk_backend import MavsdkBackend
+
+        backend = MavsdkBackend(targets, firmware)
+        try:
+            outcomes = upload_fleet(
+                targets, missions, firmware, uploader=backend.put, progress=board.update
+            )
+        finally:
+            backend.close()
+    else:
+        with FleetLinks(targets) as links:
+            outcomes = upload_fleet(
+                targets,
+                missions,
+                firmware,
+                links=links,
+                start=args.start,
+                takeoff_alt_m=takeoff_alt_m,
+                progress=board.update,
+            )
+    failed = 0
+    for outcome in outcomes:
+        if outcome.ok:
+            t = outcome.transfer
+            assert t is not None
+            note = "" if t.acknowledged else " (final ACK lost; verified by download)"
+            started = ", started" if outcome.started else ""
+            print(
+                f"vehicle {outcome.vehicle} (sysid {outcome.sysid}): {t.items} items uploaded "
+                f"and verified in {t.seconds:.1f} s{note}{started}"
+            )
+        else:
+            failed += 1
+            print(
+                f"vehicle {outcome.vehicle} (sysid {outcome.sysid}): FAILED: {outcome.error}",
+                file=sys.stderr,
+            )
+    if failed:
+        print(f"ftpgcs: error: {failed} of {len(outcomes)} vehicles failed", file=sys.stderr)
+        return 3
     return 0
+
+
+def _cmd_upload(args: argparse.Namespace) -> int:
+    from ftpgcs.formats.qgcplan import read_qgc_plan
+    from ftpgcs.formats.waypoints import read_waypoints
+
+    firmware = Firmware(args.firmware)
+    missions = []
+    for k, name in enumerate(args.files, start=1):
+        path = Path(name)
+        if path.suffix == ".plan":
+            missions.append(read_qgc_plan(path, k, firmware))
+        elif path.suffix == ".waypoints":
+            missions.append(read_waypoints(path, firmware, k))
+        else:
+            raise InputError(f"{path}: expected a .waypoints or .plan file")
+    args.upload = args.to
+    takeoff = next(
+        (i.z for m in missions for i in m.items if i.command == MavCmd.NAV_TAKEOFF), 10.0
+    )
+    return _upload(args, missions, firmware, float(takeoff))
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -87,7 +178,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if short or result.violations:
         print(f"the missions do not collect every sensor's data ({len(short)} short)")
         return 1
-    print(f"all {scenario.problem.n} sensors' data collected; longest mission {result.max_time_s:.1f} s")
+    longest = result.max_time_s
+    print(f"all {scenario.problem.n} sensors' data collected; longest mission {longest:.1f} s")
     return 0
 
 
@@ -112,6 +204,27 @@ def _cmd_bench_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _link_options(
+    parser: argparse.ArgumentParser, flag: str, help_text: str, required: bool = False
+) -> None:
+    parser.add_argument(flag, action="append", default=[], required=required, help=help_text)
+    parser.add_argument(
+        "--sysids",
+        help="system ids of the vehicles in order, e.g. 1,2,3 (default: vehicle K is sysid K)",
+    )
+    parser.add_argument(
+        "--backend",
+        default="pymavlink",
+        choices=["pymavlink", "mavsdk"],
+        help="the mission protocol client (default: ours, on pymavlink)",
+    )
+    parser.add_argument(
+        "--start",
+        action="store_true",
+        help="after a verified upload, arm and start each mission (never without)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ftpgcs.planning.solve import ALGORITHMS
 
@@ -131,15 +244,42 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--algorithm", default="ftpm", choices=sorted(ALGORITHMS))
     p.add_argument("--firmware", default="ardupilot", choices=["ardupilot", "px4"])
+    _link_options(
+        p,
+        "--upload",
+        "upload each vehicle's mission (pymavlink URL: udpin:HOST:PORT, "
+        "udpout:HOST:PORT, tcp:HOST:PORT, serial:/dev/X:BAUD); once per vehicle in "
+        "order, or once for a link carrying them all",
+    )
+    p.add_argument(
+        "--watch",
+        action="store_true",
+        help="after --start, show the fleet's progress until it has landed",
+    )
     p.set_defaults(func=_cmd_plan)
+
+    u = sub.add_parser("upload", help="upload mission files to vehicles, verified by download")
+    u.add_argument("files", nargs="+", help="vehicle missions (.waypoints or .plan), in order")
+    u.add_argument("--firmware", default="ardupilot", choices=["ardupilot", "px4"])
+    _link_options(
+        u,
+        "--to",
+        "link URL: once per file in order, or once for a link carrying all",
+        required=True,
+    )
+    u.set_defaults(func=_cmd_upload)
 
     c = sub.add_parser(
         "check", help="fly mission files in the model: does every sensor's data get collected?"
     )
     c.add_argument("scenario", help="scenario TOML file the missions were made for")
     c.add_argument("files", nargs="+", help="vehicle missions (.waypoints or .plan), in order")
-    c.add_argument("--firmware", choices=["ardupilot", "px4"], default=None,
-                   help="how to read .waypoints (default ardupilot); .plan files say it themselves")
+    c.add_argument(
+        "--firmware",
+        choices=["ardupilot", "px4"],
+        default=None,
+        help="how to read .waypoints (default ardupilot); .plan files say it themselves",
+    )
     c.set_defaults(func=_cmd_check)
 
     b = sub.add_parser("bench", help="benchmarks run on demand")

@@ -8,7 +8,8 @@ message; the CLI prints ``str(error)`` on one line and exits with ``error.exit_c
     │   └── ScenarioError       a scenario file, or one of its sensors, is invalid
     ├── PlanningError           exit 1: the planner could not produce a valid plan
     └── LinkError               exit 3: a link or a vehicle failed (which one, and why)
-        └── MissionTransferError  an upload or download failed: the vehicle, the step, the ACK
+        ├── MissionTransferError  an upload or download failed: the vehicle, the step, the ACK
+        └── CommandError        a vehicle refused a command or never acknowledged it
 """
 
 from __future__ import annotations
@@ -85,3 +86,13 @@ class MissionTransferError(LinkError):
         self.reason = reason
         self.ack = ack
         super().__init__(f"vehicle {sysid}: {step}: {reason}")
+
+
+class CommandError(LinkError):
+    """A vehicle refused a command, or never acknowledged it."""
+
+    def __init__(self, sysid: int, command: str, reason: str) -> None:
+        self.sysid = sysid
+        self.command = command
+        self.reason = reason
+        super().__init__(f"vehicle {sysid}: {command}: {reason}")

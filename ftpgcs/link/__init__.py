@@ -1,0 +1,1 @@
+"""The vehicle link: connections from URLs, the mission protocol, and vehicle commands."""

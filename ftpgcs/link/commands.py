@@ -1,0 +1,136 @@
+"""MAVLink commands with acknowledgement, and starting a mission per firmware.
+
+COMMAND_LONG is resent (with the confirmation field counting up, as the command protocol
+asks) when no COMMAND_ACK arrives within ACK_TIMEOUT_S, at most RETRIES times; IN_PROGRESS
+extends the wait. A result other than ACCEPTED is reported by name.
+
+Starting, only ever after a verified upload and only when the user asked for it:
+- ArduCopter: GUIDED, arm (retried while the autopilot refuses it: it lacks a position
+  estimate for the first tens of seconds after boot), take off to the first altitude, AUTO.
+- PX4: arm, then MAV_CMD_MISSION_START.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ftpgcs.errors import CommandError
+from ftpgcs.link.transport import (
+    AUTOPILOT_COMPID,
+    Clock,
+    Link,
+    Message,
+    MonotonicClock,
+    encoder,
+    mavlink,
+)
+from ftpgcs.mission import Firmware
+
+ACK_TIMEOUT_S = 1.0
+RETRIES = 5
+ARM_PATIENCE_S = 60.0
+ARM_RETRY_S = 2.0
+
+# ArduCopter custom modes (ArduCopter/mode.h).
+COPTER_MODE = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
+COPTER_MODE_NAME = {v: k for k, v in COPTER_MODE.items()}
+
+
+def result_name(code: int) -> str:
+    entry = mavlink.enums["MAV_RESULT"].get(code)
+    return entry.name.removeprefix("MAV_RESULT_") if entry is not None else f"code {code}"
+
+
+def command_name(command: int) -> str:
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    return entry.name.removeprefix("MAV_CMD_") if entry is not None else f"command {command}"
+
+
+@dataclass(frozen=True)
+class CommandResult:
+    command: int
+    result: int
+    sends: int
+
+
+def send_command(
+    link: Link,
+    command: int,
+    params: tuple[float, ...] = (),
+    clock: Clock | None = None,
+    accept_unacknowledged: bool = False,
+) -> CommandResult:
+    """COMMAND_LONG to the vehicle's autopilot, until COMMAND_ACK or RETRIES resends."""
+    clock = clock or MonotonicClock()
+    p = (*params, *([0.0] * (7 - len(params))))
+    sends = 0
+    for confirmation in range(RETRIES + 1):
+        link.send(
+            encoder.command_long_encode(
+                link.sysid, AUTOPILOT_COMPID, command, confirmation % 256, *p
+            )
+        )
+        sends += 1
+        deadline = clock.now() + ACK_TIMEOUT_S
+        while (left := deadline - clock.now()) > 0:
+            message = link.recv(left)
+            if message is None:
+                break
+            if message.get_type() != "COMMAND_ACK" or int(message.command) != command:
+                continue
+            result = int(message.result)
+            if result == mavlink.MAV_RESULT_IN_PROGRESS:
+                deadline = clock.now() + ACK_TIMEOUT_S * 3
+                continue
+            if result == mavlink.MAV_RESULT_ACCEPTED:
+                return CommandResult(command, result, sends)
+            raise CommandError(link.sysid, command_name(command), f"refused: {result_name(result)}")
+    if accept_unacknowledged:
+        return CommandResult(command, -1, sends)
+    raise CommandError(link.sysid, command_name(command), f"no COMMAND_ACK after {sends} sends")
+
+
+def _arm(link: Link, clock: Clock) -> None:
+    deadline = clock.now() + ARM_PATIENCE_S
+    while True:
+        try:
+            send_command(link, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), clock)
+            return
+        except CommandError as error:
+            if "refused" not in error.reason or clock.now() > deadline:
+                raise
+            _drain(link, clock, ARM_RETRY_S)  # pre-arm checks still failing: try again
+
+
+def _drain(link: Link, clock: Clock, seconds: float) -> list[Message]:
+    heard = []
+    deadline = clock.now() + seconds
+    while (left := deadline - clock.now()) > 0:
+        message = link.recv(left)
+        if message is not None:
+            heard.append(message)
+    return heard
+
+
+def _set_copter_mode(link: Link, mode: str, clock: Clock) -> None:
+    send_command(
+        link,
+        mavlink.MAV_CMD_DO_SET_MODE,
+        (float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(COPTER_MODE[mode])),
+        clock,
+    )
+
+
+def start_mission(
+    link: Link, firmware: Firmware, takeoff_alt_m: float, clock: Clock | None = None
+) -> None:
+    """Arm and start the uploaded mission. Call only after a verified upload."""
+    clock = clock or MonotonicClock()
+    if firmware is Firmware.ARDUPILOT:
+        _set_copter_mode(link, "GUIDED", clock)
+        _arm(link, clock)
+        send_command(link, mavlink.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, takeoff_alt_m), clock)
+        _set_copter_mode(link, "AUTO", clock)
+    else:
+        _arm(link, clock)
+        send_command(link, mavlink.MAV_CMD_MISSION_START, (0.0, 0.0), clock)

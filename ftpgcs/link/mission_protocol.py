@@ -1,0 +1,356 @@
+"""The MAVLink mission protocol, ground side: upload, download and verify over an injected link.
+
+Upload (MAVLink mission protocol; timeouts and retries as QGroundControl uses them):
+
+    send MISSION_COUNT(n) ──► wait for a request ──► answer MISSION_REQUEST_INT(seq) and the
+    legacy MISSION_REQUEST(seq) (ArduPilot asks with it) with MISSION_ITEM_INT(seq) ──► ...
+    ──► MISSION_ACK(ACCEPTED) after the last item: done.
+
+- No request within FIRST_REPLY_S of MISSION_COUNT: send the count again, at most RETRIES
+  times, then fail ("no answer").
+- The vehicle drives the transfer: a request for an item already sent is normal on a lossy
+  link (the item or the next request was lost) and is answered again. Silence for
+  ITEM_REPLY_S after an item: send that item again, at most RETRIES times in a row.
+- A MISSION_ACK other than ACCEPTED ends the upload with its code by name, except
+  INVALID_SEQUENCE while items are still wanted: ArduPilot sends it for a duplicated item
+  and carries on waiting for the one it asked for.
+- NO_SPACE for the count itself, right after an autopilot boots, is retried once after
+  NO_SPACE_RETRY_S (seen on ArduPilot SITL; the same upload a second later succeeds).
+- The final ACK can be lost: once every item was asked for and sent, silence ends the upload
+  as "unacknowledged", and the download that follows every upload decides.
+
+Download: MISSION_REQUEST_LIST ──► MISSION_COUNT(n) ──► MISSION_REQUEST_INT(seq) for each
+item ──► MISSION_ITEM_INT(seq) (or the float MISSION_ITEM) ──► our MISSION_ACK(ACCEPTED).
+Each request is repeated after FIRST_REPLY_S (list) or ITEM_REPLY_S (items), RETRIES times.
+
+Verify: every uploaded item is compared with the one read back, within the firmware's
+rounding (float32 params and altitude; frames 3 and 6, 0 and 5 alike; ArduPilot replaces
+seq 0 with its real home). A mismatch is an error, never a warning: ArduPilot uploads are not
+atomic, so a failed one can leave old and new items mixed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from ftpgcs.errors import MissionTransferError
+from ftpgcs.link.transport import (
+    AUTOPILOT_COMPID,
+    GCS_SYSID,
+    Clock,
+    Link,
+    Message,
+    MonotonicClock,
+    encoder,
+    mavlink,
+)
+from ftpgcs.mission import POSITIONAL, Firmware, MissionItem
+
+FIRST_REPLY_S = 1.5
+ITEM_REPLY_S = 0.25
+RETRIES = 5
+NO_SPACE_RETRY_S = 1.0
+
+MISSION_TYPE = 0  # MAV_MISSION_TYPE_MISSION
+
+Progress = Callable[[int, int], None]
+"""progress(items done, items in all)."""
+
+
+def ack_name(code: int) -> str:
+    """MAV_MISSION_RESULT by name: 'INVALID_SEQUENCE' for 13."""
+    entry = mavlink.enums["MAV_MISSION_RESULT"].get(code)
+    return entry.name.removeprefix("MAV_MISSION_") if entry is not None else f"code {code}"
+
+
+def _for_us(message: Message) -> bool:
+    target = getattr(message, "target_system", 0)
+    return target in (0, GCS_SYSID) and getattr(message, "mission_type", 0) == MISSION_TYPE
+
+
+class _Waiter:
+    """recv() until a deadline on the injected clock, handing back only mission messages."""
+
+    TYPES = frozenset(
+        {
+            "MISSION_REQUEST",
+            "MISSION_REQUEST_INT",
+            "MISSION_ACK",
+            "MISSION_COUNT",
+            "MISSION_ITEM_INT",
+            "MISSION_ITEM",
+        }
+    )
+
+    def __init__(self, link: Link, clock: Clock) -> None:
+        self.link = link
+        self.clock = clock
+
+    def next(self, timeout_s: float) -> Message | None:
+        deadline = self.clock.now() + timeout_s
+        while True:
+            left = deadline - self.clock.now()
+            if left <= 0:
+                return None
+            message = self.link.recv(left)
+            if message is None:
+                return None
+            if message.get_type() in self.TYPES and _for_us(message):
+                return message
+
+
+@dataclass(frozen=True)
+class UploadResult:
+    acknowledged: bool
+    """False when every item went out but no final MISSION_ACK came (the download decides)."""
+    item_sends: int
+    """MISSION_ITEM_INTs sent, resends included: the link's loss shows here."""
+
+
+def _item_message(sysid: int, item: MissionItem) -> Message:
+    return encoder.mission_item_int_encode(
+        sysid,
+        AUTOPILOT_COMPID,
+        item.seq,
+        item.frame,
+        item.command,
+        item.current,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x,
+        item.y,
+        item.z,
+        MISSION_TYPE,
+    )
+
+
+def upload(
+    link: Link,
+    items: Sequence[MissionItem],
+    clock: Clock | None = None,
+    progress: Progress | None = None,
+) -> UploadResult:
+    """Put ``items`` (numbered 0..n-1) on the vehicle behind ``link``."""
+    clock = clock or MonotonicClock()
+    sysid = link.sysid
+    n = len(items)
+    if [i.seq for i in items] != list(range(n)):
+        raise ValueError("mission items must be numbered 0..n-1")
+    wait = _Waiter(link, clock)
+    count = encoder.mission_count_encode(sysid, AUTOPILOT_COMPID, n, MISSION_TYPE)
+    no_space_retried = False
+    sends = 0
+    while True:  # the count phase, with its one NO_SPACE retry
+        link.send(count)
+        asked: set[int] = set()
+        last_sent: int | None = None
+        silent = 0
+        while True:
+            reply = wait.next(FIRST_REPLY_S if last_sent is None else ITEM_REPLY_S)
+            if reply is None:
+                silent += 1
+                if silent > RETRIES:
+                    if last_sent is not None and len(asked) == n:
+                        return UploadResult(False, sends)
+                    step = (
+                        "no answer to MISSION_COUNT"
+                        if last_sent is None
+                        else (f"no request after item {last_sent}")
+                    )
+                    raise MissionTransferError(
+                        sysid, "upload", f"{step} ({RETRIES} retries); is the vehicle there?"
+                    )
+                if last_sent is None:
+                    link.send(count)
+                else:
+                    link.send(_item_message(sysid, items[last_sent]))
+                    sends += 1
+                continue
+            kind = reply.get_type()
+            if kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
+                seq = int(reply.seq)
+                if not 0 <= seq < n:
+                    raise MissionTransferError(
+                        sysid, "upload", f"vehicle asked for item {seq} of {n}"
+                    )
+                link.send(_item_message(sysid, items[seq]))
+                sends += 1
+                asked.add(seq)
+                last_sent = seq
+                silent = 0
+                if progress is not None:
+                    progress(len(asked), n)
+            elif kind == "MISSION_ACK":
+                code = int(reply.type)
+                if code == mavlink.MAV_MISSION_ACCEPTED:
+                    if len(asked) == n:
+                        return UploadResult(True, sends)
+                    if n == 0:
+                        return UploadResult(True, sends)
+                    continue  # an ACK of an earlier upload, delayed: not ours
+                if code == mavlink.MAV_MISSION_INVALID_SEQUENCE and len(asked) < n:
+                    continue  # a duplicate item reached it; it still waits for its request
+                if code == mavlink.MAV_MISSION_NO_SPACE and not asked and not no_space_retried:
+                    no_space_retried = True
+                    _sleep(clock, link, NO_SPACE_RETRY_S)
+                    break
+                raise MissionTransferError(
+                    sysid,
+                    "upload",
+                    f"vehicle answered MISSION_ACK {ack_name(code)}",
+                    ack=ack_name(code),
+                )
+
+
+def _sleep(clock: Clock, link: Link, seconds: float) -> None:
+    """Wait on the link (draining it) rather than the wall clock, so a fake clock works too."""
+    deadline = clock.now() + seconds
+    while (left := deadline - clock.now()) > 0:
+        link.recv(left)
+
+
+def download(link: Link, clock: Clock | None = None) -> list[MissionItem]:
+    """Read the vehicle's mission back."""
+    clock = clock or MonotonicClock()
+    sysid = link.sysid
+    wait = _Waiter(link, clock)
+    request_list = encoder.mission_request_list_encode(sysid, AUTOPILOT_COMPID, MISSION_TYPE)
+    count: int | None = None
+    for _ in range(RETRIES + 1):
+        link.send(request_list)
+        reply = _expect(wait, FIRST_REPLY_S, "MISSION_COUNT", None)
+        if reply is not None:
+            count = int(reply.count)
+            break
+    if count is None:
+        raise MissionTransferError(sysid, "download", "no MISSION_COUNT for MISSION_REQUEST_LIST")
+    items: list[MissionItem] = []
+    for seq in range(count):
+        request = encoder.mission_request_int_encode(sysid, AUTOPILOT_COMPID, seq, MISSION_TYPE)
+        for _ in range(RETRIES + 1):
+            link.send(request)
+            reply = _expect(wait, ITEM_REPLY_S, ("MISSION_ITEM_INT", "MISSION_ITEM"), seq)
+            if reply is not None:
+                items.append(_from_message(reply))
+                break
+        else:
+            raise MissionTransferError(sysid, "download", f"no answer for item {seq} of {count}")
+    link.send(encoder.mission_ack_encode(sysid, AUTOPILOT_COMPID, 0, MISSION_TYPE))
+    return items
+
+
+def _expect(
+    wait: _Waiter, timeout_s: float, kinds: str | tuple[str, ...], seq: int | None
+) -> Message | None:
+    kinds = (kinds,) if isinstance(kinds, str) else kinds
+    deadline = wait.clock.now() + timeout_s
+    while (left := deadline - wait.clock.now()) > 0:
+        reply = wait.next(left)
+        if reply is None:
+            return None
+        if reply.get_type() in kinds and (seq is None or int(reply.seq) == seq):
+            return reply
+    return None
+
+
+def _from_message(message: Message) -> MissionItem:
+    x, y = message.x, message.y
+    if message.get_type() == "MISSION_ITEM":  # float degrees: as close as it can say
+        x, y = round(x * 1e7), round(y * 1e7)
+    return MissionItem(
+        int(message.seq),
+        int(message.frame),
+        int(message.command),
+        int(message.current),
+        int(message.autocontinue),
+        float(message.param1),
+        float(message.param2),
+        float(message.param3),
+        float(message.param4),
+        int(x),
+        int(y),
+        float(message.z),
+    )
+
+
+_ABSOLUTE, _RELATIVE = {0, 5}, {3, 6}
+
+
+def _same_param(a: float, b: float) -> bool:
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    return abs(a - b) <= 1e-4 + 1e-6 * abs(a)
+
+
+def differences(
+    sent: Sequence[MissionItem], read: Sequence[MissionItem], firmware: Firmware
+) -> list[str]:
+    """What differs between an uploaded mission and the one read back (empty: the same)."""
+    if len(sent) != len(read):
+        return [f"{len(sent)} items sent, {len(read)} read back"]
+    out = []
+    for a, b in zip(sent, read, strict=True):
+        where = f"item {a.seq}"
+        if firmware is Firmware.ARDUPILOT and a.seq == 0:
+            continue  # ArduPilot's seq 0 is its own home, whatever we sent
+        if a.command != b.command:
+            out.append(f"{where}: command {a.command} read back as {b.command}")
+            continue
+        if a.command in POSITIONAL:
+            for group in (_ABSOLUTE, _RELATIVE):
+                if (a.frame in group) != (b.frame in group):
+                    out.append(f"{where}: frame {a.frame} read back as {b.frame}")
+            if (a.x, a.y) != (b.x, b.y):
+                out.append(f"{where}: position {a.x},{a.y} read back as {b.x},{b.y}")
+            if abs(a.z - b.z) > 1e-3:
+                out.append(f"{where}: altitude {a.z} read back as {b.z}")
+        for k, (pa, pb) in enumerate(
+            zip(
+                (a.param1, a.param2, a.param3, a.param4),
+                (b.param1, b.param2, b.param3, b.param4),
+                strict=True,
+            ),
+            start=1,
+        ):
+            if not _same_param(pa, pb):
+                out.append(f"{where}: param{k} {pa} read back as {pb}")
+        if a.autocontinue != b.autocontinue:
+            out.append(f"{where}: autocontinue {a.autocontinue} read back as {b.autocontinue}")
+    return out
+
+
+@dataclass(frozen=True)
+class TransferResult:
+    sysid: int
+    items: int
+    acknowledged: bool
+    item_sends: int
+    seconds: float
+
+
+def put_mission(
+    link: Link,
+    items: Sequence[MissionItem],
+    firmware: Firmware,
+    clock: Clock | None = None,
+    progress: Progress | None = None,
+) -> TransferResult:
+    """Upload, download back and compare: the mission is on the vehicle exactly, or this raises."""
+    clock = clock or MonotonicClock()
+    start = clock.now()
+    sent = upload(link, items, clock, progress)
+    read = download(link, clock)
+    problems = differences(items, read, firmware)
+    if problems:
+        shown = "; ".join(problems[:3]) + (
+            f"; and {len(problems) - 3} more" if len(problems) > 3 else ""
+        )
+        raise MissionTransferError(link.sysid, "verify", f"read back differs: {shown}")
+    return TransferResult(
+        link.sysid, len(items), sent.acknowledged, sent.item_sends, clock.now() - start
+    )
