@@ -463,3 +463,44 @@ def _geojson_entry(feature: object, index: int, source: str) -> _Entry:
         return f"{at}.properties.{key}"
 
     return _entry(item, index + 1, source, field_of)
+
+
+# --- Writing ------------------------------------------------------------------------------------
+
+
+def _toml_string(text: str) -> str:
+    return json.dumps(text)  # a JSON string is a valid TOML basic string
+
+
+def scenario_toml(scenario: Scenario) -> str:
+    """The scenario as a self-contained TOML file (sensors in east/north metres, full precision).
+
+    ``ftpgcs plan`` writes it beside the missions, so that the plan directory alone says what
+    was planned, whatever became of the original sensors file.
+    """
+    p = scenario.problem
+    lines = [
+        f"name = {_toml_string(scenario.name)}",
+        "",
+        "[base]",
+        f"lat = {scenario.base.lat_deg!r}",
+        f"lon = {scenario.base.lon_deg!r}",
+        f"alt_amsl_m = {scenario.base.alt_amsl_m!r}",
+        "",
+        "[radio]",
+        *(f"{key} = {float(getattr(p.radio, key))!r}" for key in _RADIO_KEYS),
+        "",
+        "[fleet]",
+        f"vehicles = {p.fleet.vehicles}",
+        *(f"{key} = {float(getattr(p.fleet, key))!r}" for key in _FLEET_KEYS[1:]),
+    ]
+    for s in p.sensors:
+        lines += [
+            "",
+            "[[sensors]]",
+            f"id = {_toml_string(s.id)}",
+            f"east_m = {float(s.east_m)!r}",
+            f"north_m = {float(s.north_m)!r}",
+            f"data = {float(s.data)!r}",
+        ]
+    return "\n".join(lines) + "\n"

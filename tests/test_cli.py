@@ -79,7 +79,7 @@ def test_plan_writes_every_vehicles_mission_files(tmp_path: Path, capsys) -> Non
     assert main(["plan", str(DATA / "small.toml"), "--out", str(out), "--firmware", "px4"]) == 0
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(
-        ["plan.json", "plan.geojson", "plan.png"]
+        ["plan.json", "plan.geojson", "plan.png", "scenario.toml"]
         + [f"vehicle-{k}.{ext}" for k in (1, 2) for ext in ("waypoints", "plan")]
     )
     doc = json.loads((out / "plan.json").read_text())
@@ -88,6 +88,10 @@ def test_plan_writes_every_vehicles_mission_files(tmp_path: Path, capsys) -> Non
         assert v["mission_time_s"] == pytest.approx(v["predicted_time_s"], abs=0.2 * 4)
     assert "px4 missions as written" in capsys.readouterr().out
     assert not list(out.glob(".*.tmp"))  # nothing half-written left behind
+    # The directory says what was planned: its scenario.toml is the scenario.
+    assert (
+        load_scenario(out / "scenario.toml").problem == load_scenario(DATA / "small.toml").problem
+    )
 
 
 def test_check_says_whether_mission_files_collect_everything(tmp_path: Path, capsys) -> None:

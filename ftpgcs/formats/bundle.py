@@ -13,18 +13,20 @@ from ftpgcs.formats.qgcplan import qgc_plan_text
 from ftpgcs.formats.waypoints import waypoints_text
 from ftpgcs.mission import FleetMissions
 from ftpgcs.planning.plan import FlightPlan
-from ftpgcs.scenario import Scenario
+from ftpgcs.scenario import Scenario, scenario_toml
 
 
 def write_outputs(
     out_dir: Path, scenario: Scenario, plan: FlightPlan, missions: FleetMissions
 ) -> list[Path]:
-    """plan.json, vehicle-K.waypoints and .plan for K = 1..m, plan.geojson and plan.png.
+    """plan.json, vehicle-K.waypoints and .plan for K = 1..m, plan.geojson, plan.png, and the
+    scenario itself as scenario.toml (what `ftpgcs monitor --plan DIR` reads).
 
     Every file is rendered before the first is written, and each is written atomically, so
     a failure leaves either the previous outputs or complete new ones, never half a file.
     """
     texts: dict[str, str] = {
+        "scenario.toml": scenario_toml(scenario),
         "plan.json": plan_json_text(plan, scenario.problem, scenario.name, missions),
     }
     for mission in missions.missions:
