@@ -41,6 +41,7 @@ def _plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
 def _cmd_plan(args: argparse.Namespace) -> int:
     from ftpgcs.formats.bundle import write_outputs
     from ftpgcs.mission import build_missions
+    from ftpgcs.planning.flight_time import params_for
     from ftpgcs.planning.solve import plan
     from ftpgcs.scenario import load_scenario
 
@@ -49,19 +50,24 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a directory")
     result = plan(scenario.problem, args.algorithm)
-    missions = build_missions(result, scenario.problem, scenario.frame, Firmware(args.firmware))
+    firmware = Firmware(args.firmware)
+    autopilot = params_for(firmware, dict(scenario.autopilot))
+    missions = build_missions(result, scenario.problem, scenario.frame, firmware, autopilot)
     written = write_outputs(out, scenario, result, missions)
     print(_plan_table(result, scenario.problem, scenario.name))
     times = ", ".join(f"{t:.1f}" for t in missions.mission_time_s)
+    expected = ", ".join(f"{t:.1f}" for t in missions.expected_time_s)
     print(f"{args.firmware} missions as written (hovers rounded as stored): {times} s")
+    print(
+        f"expected flight times (braking at stops, {args.firmware}'s take-off and landing): "
+        f"{expected} s"
+    )
     print(f"wrote {len(written)} files to {out}/: " + " ".join(p.name for p in written))
     if not args.upload:
         if args.start or args.watch:
             raise InputError("--start and --watch need --upload")
         return 0
-    return _upload(
-        args, list(missions.missions), Firmware(args.firmware), scenario.problem.fleet.cruise_alt_m
-    )
+    return _upload(args, list(missions.missions), firmware, scenario.problem.fleet.cruise_alt_m)
 
 
 def _parse_sysids(text: str | None) -> list[int] | None:

@@ -26,6 +26,7 @@ from scipy.spatial import cKDTree
 from ftpgcs.errors import InputError, PlanningError
 from ftpgcs.geodesy import LocalFrame
 from ftpgcs.planning.evaluate import Evaluation, evaluate
+from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s, params_for
 from ftpgcs.planning.hovers import fit_hovers
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point, VehiclePlan
 from ftpgcs.planning.problem import Fleet, Problem
@@ -264,6 +265,8 @@ class FleetMissions:
     missions: tuple[Mission, ...]
     evaluation: Evaluation
     """The missions as written, flown in the model: times and data per sensor."""
+    expected_time_s: tuple[float, ...]
+    """The missions as the firmware flies them: braking at stops, its take-off and landing."""
 
     @property
     def mission_time_s(self) -> tuple[float, ...]:
@@ -275,8 +278,12 @@ def build_missions(
     problem: Problem,
     frame: LocalFrame,
     firmware: Firmware = Firmware.ARDUPILOT,
+    autopilot: AutopilotParams | None = None,
 ) -> FleetMissions:
-    """Every vehicle's mission for ``firmware``, with hovers fitted to the items as stored."""
+    """Every vehicle's mission for ``firmware``, with hovers fitted to the items as stored.
+
+    ``autopilot`` (default: the firmware's published defaults) gives the expected times.
+    """
     fleet = problem.fleet
     drafts = []
     for k, vehicle in enumerate(plan.vehicles, start=1):
@@ -315,7 +322,12 @@ def build_missions(
     if result.short:
         ids = ", ".join(problem.sensors[i].id for i in result.short)
         raise PlanningError(f"the {firmware} missions as written miss data of: {ids}")
-    return FleetMissions(tuple(missions), result)
+    params = autopilot or params_for(firmware)
+    expected = tuple(
+        expected_time_s(legs, params, fleet.horizontal_speed_m_s, fleet.vertical_speed_m_s)
+        for legs in final
+    )
+    return FleetMissions(tuple(missions), result, expected)
 
 
 def _mission(

@@ -11,16 +11,17 @@ import os
 import reprlib
 import tomllib
 from collections.abc import Callable, Collection, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ftpgcs.errors import ScenarioError
 from ftpgcs.geodesy import LocalFrame, check_origin
+from ftpgcs.planning.flight_time import OVERRIDABLE, params_for
 from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
 
-_TOP_KEYS = ("name", "base", "radio", "fleet", "sensors", "sensors_file")
+_TOP_KEYS = ("name", "base", "radio", "fleet", "autopilot", "sensors", "sensors_file")
 _BASE_KEYS = ("lat", "lon", "alt_amsl_m")
 _RADIO_KEYS = ("range_m", "bandwidth", "ref_snr_db", "path_loss_exponent")
 _FLEET_KEYS = (
@@ -60,6 +61,9 @@ class Scenario:
     base: Base
     problem: Problem
     frame: LocalFrame
+    autopilot: Mapping[str, float] = field(default_factory=dict)
+    """Optional [autopilot] overrides of the firmware's default parameters (accelerations,
+    take-off and landing speeds) for the expected flight time; see planning/flight_time.py."""
 
 
 MAX_FIELD_RADIUS_M = 100_000.0
@@ -123,7 +127,18 @@ def _load(path: Path) -> Scenario:
         if sensors_source is not None and (error.sensor is not None or error.field == "sensors"):
             raise error.with_source(sensors_source) from None
         raise
-    return Scenario(name, base, problem, frame)
+    autopilot = _autopilot(doc)
+    return Scenario(name, base, problem, frame, autopilot)
+
+
+def _autopilot(doc: Mapping[str, object]) -> dict[str, float]:
+    if "autopilot" not in doc:
+        return {}
+    table = _table(doc, "autopilot")
+    _check_keys(table, OVERRIDABLE, "autopilot.")
+    values = {key: _number(value, f"autopilot.{key}") for key, value in table.items()}
+    params_for("ardupilot", values)  # validates each value, naming the field
+    return values
 
 
 # --- Reading files -----------------------------------------------------------------------------
@@ -494,6 +509,9 @@ def scenario_toml(scenario: Scenario) -> str:
         f"vehicles = {p.fleet.vehicles}",
         *(f"{key} = {float(getattr(p.fleet, key))!r}" for key in _FLEET_KEYS[1:]),
     ]
+    if scenario.autopilot:
+        lines += ["", "[autopilot]"]
+        lines += [f"{key} = {float(value)!r}" for key, value in scenario.autopilot.items()]
     for s in p.sensors:
         lines += [
             "",

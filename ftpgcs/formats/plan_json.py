@@ -75,12 +75,18 @@ def plan_to_json(
     }
     if missions is not None:
         doc["firmware"] = str(missions.missions[0].firmware) if missions.missions else None
-        for entry, mission, time_s in zip(
-            doc["vehicles"], missions.missions, missions.mission_time_s, strict=True
+        for entry, mission, time_s, expected_s in zip(
+            doc["vehicles"],
+            missions.missions,
+            missions.mission_time_s,
+            missions.expected_time_s,
+            strict=True,
         ):
             # The mission as the autopilot stores it: whole-second hovers on ArduCopter,
-            # hovers refitted to the rounded coordinates, unneeded ones left out.
+            # hovers refitted to the rounded coordinates, unneeded ones left out ...
             entry["mission_time_s"] = float(time_s)
+            # ... and as it flies it: braking at stops, its own take-off and landing.
+            entry["expected_flight_time_s"] = float(expected_s)
             entry["mission_items"] = len(mission.items)
     return doc
 
