@@ -109,6 +109,7 @@ def _upload(
                 start=args.start,
                 takeoff_alt_m=takeoff_alt_m,
                 progress=board.update,
+                heartbeat_wait_s=args.connect_timeout,
             )
     failed = 0
     for outcome in outcomes:
@@ -228,6 +229,13 @@ def _link_options(
         "--start",
         action="store_true",
         help="after a verified upload, arm and start each mission (never without)",
+    )
+    parser.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="how long to wait for each vehicle's HEARTBEAT (default 10 s)",
     )
 
 
