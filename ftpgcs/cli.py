@@ -67,7 +67,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         if args.start or args.watch:
             raise InputError("--start and --watch need --upload")
         return 0
-    return _upload(args, list(missions.missions), firmware, scenario.problem.fleet.cruise_alt_m)
+    if args.watch and not args.start:
+        raise InputError("--watch follows the flight: give --start too (or use ftpgcs monitor)")
+    return _upload(
+        args, list(missions.missions), firmware, scenario.problem.fleet.cruise_alt_m, plan_dir=out
+    )
 
 
 def _parse_sysids(text: str | None) -> list[int] | None:
@@ -80,7 +84,11 @@ def _parse_sysids(text: str | None) -> list[int] | None:
 
 
 def _upload(
-    args: argparse.Namespace, missions: list[Mission], firmware: Firmware, takeoff_alt_m: float
+    args: argparse.Namespace,
+    missions: list[Mission],
+    firmware: Firmware,
+    takeoff_alt_m: float,
+    plan_dir: Path | None = None,
 ) -> int:
     from ftpgcs.console import ProgressBoard
     from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
@@ -101,6 +109,13 @@ def _upload(
             backend.close()
     else:
         with FleetLinks(targets) as links:
+            monitor = None
+            if getattr(args, "watch", False) and plan_dir is not None:
+                from ftpgcs.telemetry.listener import default_timeout_s, open_monitor
+
+                # Listening before the start, so that the take-off is in the logs.
+                log_dir = Path(args.log) if args.log else None
+                monitor = open_monitor(plan_dir, targets, links, log_dir)
             outcomes = upload_fleet(
                 targets,
                 missions,
@@ -111,6 +126,15 @@ def _upload(
                 progress=board.update,
                 heartbeat_wait_s=args.connect_timeout,
             )
+            if monitor is not None:
+                if all(o.ok for o in outcomes):
+                    timeout_s = args.timeout or default_timeout_s(monitor.plan)
+                    summary = monitor.run(timeout_s, view=True)
+                    print(f"logs in {monitor.log_dir}/ (ftpgcs report {monitor.log_dir})")
+                    if summary.exit_code != 0:
+                        return summary.exit_code
+                else:
+                    monitor.finish()
     failed = 0
     for outcome in outcomes:
         if outcome.ok:
@@ -188,6 +212,18 @@ def _cmd_check(args: argparse.Namespace) -> int:
     longest = result.max_time_s
     print(f"all {scenario.problem.n} sensors' data collected; longest mission {longest:.1f} s")
     return 0
+
+
+def _cmd_monitor(args: argparse.Namespace) -> int:
+    from ftpgcs.telemetry.listener import run_monitor
+
+    return run_monitor(args)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from ftpgcs.telemetry.report import run_report
+
+    return run_report(args)
 
 
 def _cmd_bench_paper(args: argparse.Namespace) -> int:
@@ -270,7 +306,30 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="after --start, show the fleet's progress until it has landed",
     )
+    p.add_argument("--log", help="with --watch: log directory (default: OUT/flight-TIME)")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        help="with --watch: give up after S seconds (default: 2 x longest mission + 300)",
+    )
     p.set_defaults(func=_cmd_plan)
+
+    mon = sub.add_parser("monitor", help="watch the fleet fly its missions; log telemetry")
+    mon.add_argument(
+        "urls",
+        nargs="+",
+        metavar="URL",
+        help="link URL(s): once per vehicle in order, or once for all",
+    )
+    mon.add_argument("--plan", required=True, help="the directory ftpgcs plan wrote")
+    mon.add_argument("--sysids", help="system ids of the vehicles in order, e.g. 1,2,3")
+    mon.add_argument("--log", help="log directory (default: PLAN/flight-YYYYMMDD-HHMMSS)")
+    mon.add_argument("--timeout", type=float, help="seconds (default: 2 x longest + 300)")
+    mon.set_defaults(func=_cmd_monitor)
+
+    rep = sub.add_parser("report", help="planned against flown, from a monitor's log dir")
+    rep.add_argument("logdir", help="the directory ftpgcs monitor (or plan --watch) logged to")
+    rep.set_defaults(func=_cmd_report)
 
     u = sub.add_parser("upload", help="upload mission files to vehicles, verified by download")
     u.add_argument("files", nargs="+", help="vehicle missions (.waypoints or .plan), in order")

@@ -103,6 +103,11 @@ class TlogWriter:
         with self._lock:
             self._file.write(struct.pack(">Q", stamp) + bytes(data))
 
+    def flush(self) -> None:
+        with self._lock:
+            if not self._file.closed:
+                self._file.flush()
+
     def close(self) -> None:
         with self._lock:
             self._file.close()

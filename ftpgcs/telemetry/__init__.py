@@ -1,0 +1,29 @@
+"""Watching a fleet fly its missions: per-vehicle state, logs, a live view, and a flight report."""
+
+from ftpgcs.telemetry.state import (
+    DataTally,
+    Phase,
+    PlannedFleet,
+    PlannedVehicle,
+    Position,
+    StatusText,
+    VehicleSnapshot,
+    VehicleState,
+    collected_sensors,
+    fleet_collected,
+    mode_name,
+)
+
+__all__ = [
+    "DataTally",
+    "Phase",
+    "PlannedFleet",
+    "PlannedVehicle",
+    "Position",
+    "StatusText",
+    "VehicleSnapshot",
+    "VehicleState",
+    "collected_sensors",
+    "fleet_collected",
+    "mode_name",
+]

@@ -1,0 +1,695 @@
+"""The fleet monitor: each vehicle's messages to its state and its logs, until the fleet has landed.
+
+A log directory holds, per vehicle K (1-based, plan order):
+
+- ``vehicle-K.jsonl``: one JSON object per message of the vehicle's autopilot that the
+  monitor reads (the types in ``LOGGED_TYPES``):
+  ``{"wall_s": 1752000000.123456, "mono_s": 12.345678, "sysid": 1, "compid": 1,
+  "type": "GLOBAL_POSITION_INT", "fields": {"time_boot_ms": 1000, "lat": -353632620, ...}}``.
+  ``wall_s`` is the Unix time, ``mono_s`` the ground station's monotonic clock from the
+  monitor's start (neither runs faster in a sped-up simulation; the vehicle's own time is in
+  the fields, e.g. ``time_boot_ms``). Fields are as pymavlink names them; NaN becomes null.
+- ``vehicle-K.csv``: one row per GLOBAL_POSITION_INT, the columns of ``CSV_COLUMNS``:
+  times (``boot_s`` is the vehicle's clock, empty when it gives none), lat/lon (7 decimals:
+  exactly what was received), ``alt_rel_m`` (above home), east/north/up metres of the
+  base, ground speed, and the vehicle's mode, armed (0/1), in_air (0/1) and mission seq then.
+
+and for the whole fleet ``telemetry.tlog`` (every message heard on every link, the standard
+format: 8-byte big-endian microseconds since 1970, then the packet), ``summary.json`` (what
+``run`` returns, written when it ends), and copies of the plan's ``plan.json``,
+``scenario.toml`` and ``vehicle-K.waypoints``, so that ``ftpgcs report LOGDIR`` needs nothing
+else. Files are flushed every ``FLUSH_EVERY_S``: a Ctrl-C or a crash leaves what was heard.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import functools
+import json
+import math
+import shutil
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from ftpgcs.errors import FtpgcsError, InputError, LinkError
+from ftpgcs.formats.plan_json import read_plan
+from ftpgcs.formats.waypoints import e7_text, read_waypoints
+from ftpgcs.link.connection import LinkUrl, TlogWriter
+from ftpgcs.link.fleet import FleetLinks, VehicleTarget, fleet_targets
+from ftpgcs.link.transport import AUTOPILOT_COMPID, Clock, Message, MonotonicClock, encoder, mavlink
+from ftpgcs.mission import Firmware
+from ftpgcs.scenario import load_scenario
+from ftpgcs.telemetry.state import (
+    HANDLED_TYPES,
+    SILENT_S,
+    PlannedFleet,
+    PlannedVehicle,
+    VehicleSnapshot,
+    VehicleState,
+    collected_sensors,
+    fleet_collected,
+)
+from ftpgcs.telemetry.view import LiveView
+
+LOGGED_TYPES = HANDLED_TYPES | {"COMMAND_ACK", "MISSION_ACK", "HOME_POSITION"}
+CSV_COLUMNS = (
+    "wall_s",
+    "mono_s",
+    "boot_s",
+    "lat_deg",
+    "lon_deg",
+    "alt_rel_m",
+    "east_m",
+    "north_m",
+    "up_m",
+    "speed_m_s",
+    "mode",
+    "armed",
+    "in_air",
+    "seq",
+)
+FLUSH_EVERY_S = 1.0
+TICK_S = 0.5
+GIVE_UP_SILENT_S = 60.0
+"""``run`` stops waiting once every vehicle still to land has been silent (or never heard)
+this long: a vehicle that will not speak again cannot land in the log either."""
+TIMEOUT_MARGIN_S = 300.0
+"""The default timeout: twice the longest planned mission, plus this for starting up."""
+
+# What the monitor asks each autopilot to send, as (message id, Hz). ArduPilot sends its
+# telemetry streams only at the rates a ground station asks for (or its SRn_ parameters
+# set); PX4 streams these already, and the request does it no harm.
+STREAM_RATES_HZ = (
+    (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 4.0),
+    (mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, 1.0),
+    (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1.0),
+    (mavlink.MAVLINK_MSG_ID_SYS_STATUS, 1.0),
+    (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 0.5),
+)
+
+# --- The plan directory ------------------------------------------------------------------------
+
+PLAN_FILES = ("plan.json", "scenario.toml")
+
+
+def load_plan(plan_dir: Path) -> PlannedFleet:
+    """Read what ``ftpgcs plan --out DIR`` wrote (or a log directory's copies of it)."""
+    if not plan_dir.is_dir():
+        raise InputError(f"{plan_dir}: not a directory (expected a plan written by ftpgcs plan)")
+    for name in PLAN_FILES:
+        if not (plan_dir / name).is_file():
+            raise InputError(f"{plan_dir}: no {name}; is this a directory written by ftpgcs plan?")
+    scenario = load_scenario(plan_dir / "scenario.toml")
+    plan_path = plan_dir / "plan.json"
+    plan = read_plan(plan_path, scenario.problem)
+    # read_plan gives the plan itself; the missions' times as written and the firmware are
+    # beside it in the same document.
+    doc = json.loads(plan_path.read_text(encoding="utf-8"))
+    try:
+        firmware = Firmware(doc.get("firmware") or Firmware.ARDUPILOT)
+    except ValueError:
+        raise InputError(f"{plan_path}: unknown firmware {doc.get('firmware')!r}") from None
+    vehicles = []
+    for k, (entry, planned) in enumerate(zip(doc["vehicles"], plan.vehicles, strict=True), 1):
+        path = plan_dir / f"vehicle-{k}.waypoints"
+        if not path.is_file():
+            raise InputError(f"{plan_dir}: no {path.name} for vehicle {k} of {len(plan.vehicles)}")
+        mission = read_waypoints(path, firmware, k)
+        planned_s = float(entry.get("mission_time_s", planned.predicted_time_s))
+        sensors = [i for i, amount in planned.collected.items() if amount > 0]
+        vehicles.append(PlannedVehicle.from_mission(mission, scenario.frame, planned_s, sensors))
+    return PlannedFleet(scenario, plan, firmware, tuple(vehicles))
+
+
+def default_timeout_s(plan: PlannedFleet) -> float:
+    longest = max((v.planned_time_s for v in plan.vehicles), default=0.0)
+    return 2.0 * longest + TIMEOUT_MARGIN_S
+
+
+def default_log_dir(plan_dir: Path, wall_s: float | None = None) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(wall_s))
+    path = plan_dir / f"flight-{stamp}"
+    n = 2
+    while path.exists():
+        path = plan_dir / f"flight-{stamp}-{n}"
+        n += 1
+    return path
+
+
+# --- Summary -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class VehicleSummary:
+    vehicle: int
+    sysid: int
+    counts: bool
+    """False: an empty mission, which need not fly."""
+    heard: bool
+    planned_s: float
+    flown_s: float
+    items_done: int
+    items_total: int
+    reached: int
+    """Distinct MISSION_ITEM_REACHED reports."""
+    landed: bool
+    """Landed and disarmed after having flown."""
+    silent_s: float | None
+    """Silent this long when the monitor ended (None: never heard)."""
+    mode: str
+    phase: str
+    sensors: tuple[str, ...]
+    """Ids of the sensors complete with a share from this vehicle."""
+
+
+@dataclass(frozen=True)
+class MonitorSummary:
+    vehicles: tuple[VehicleSummary, ...]
+    sensor_ids: tuple[str, ...]
+    fraction: tuple[float, ...]
+    """Each sensor's estimated collected fraction (capped at 1), over the fleet."""
+    collected: tuple[str, ...]
+    missing: tuple[str, ...]
+    all_landed: bool
+    timed_out: bool
+    interrupted: bool
+    gave_up: bool
+    """Ended because every vehicle still to land had gone silent for GIVE_UP_SILENT_S."""
+    silent: tuple[int, ...]
+    """Vehicles (1-based) that were to fly, have not landed, and are silent or never heard."""
+    log_dir: str
+    elapsed_s: float
+    errors: tuple[str, ...] = ()
+    """Messages the monitor could not take (it carried on)."""
+
+    @property
+    def exit_code(self) -> int:
+        """0 when every vehicle that was to fly has landed; 130 on Ctrl-C; 3 otherwise."""
+        if self.all_landed:
+            return 0
+        if self.interrupted:
+            return 130
+        return 3
+
+
+def format_summary(summary: MonitorSummary) -> str:
+    lines = []
+    if summary.interrupted:
+        ending = "interrupted"
+    elif summary.all_landed:
+        ending = "every vehicle has landed"
+    elif summary.timed_out:
+        ending = "timed out"
+    elif summary.gave_up:
+        ending = "gave up waiting for silent vehicles"
+    else:
+        ending = "not every vehicle has landed"
+    lines.append(f"monitor ended after {summary.elapsed_s:.0f} s: {ending}")
+    for v in summary.vehicles:
+        head = f"vehicle {v.vehicle} (sysid {v.sysid}): "
+        if not v.counts:
+            lines.append(head + "empty mission, not flown")
+            continue
+        if not v.heard:
+            lines.append(head + "never heard")
+            continue
+        ratio = f" ({v.flown_s / v.planned_s:.0%} of plan)" if v.planned_s > 0 and v.landed else ""
+        state = "landed" if v.landed else f"not landed ({v.phase}, {v.mode or 'no mode'})"
+        sensors = " ".join(v.sensors) if v.sensors else "none"
+        silent = ""
+        if v.silent_s is not None and v.silent_s > SILENT_S and not v.landed:
+            silent = f", silent for {v.silent_s:.0f} s"
+        lines.append(
+            head + f"{state}{silent}; flown {v.flown_s:.1f} s of {v.planned_s:.1f} s planned"
+            f"{ratio}; items {v.items_done}/{v.items_total} done ({v.reached} reported reached);"
+            f" sensors collected: {sensors}"
+        )
+    n = len(summary.sensor_ids)
+    if summary.missing:
+        short = ", ".join(
+            f"{i} ({summary.fraction[summary.sensor_ids.index(i)]:.0%})" for i in summary.missing
+        )
+        lines.append(f"sensors collected: {len(summary.collected)}/{n}; not yet: {short}")
+    else:
+        lines.append(f"sensors collected: all {n}")
+    if summary.silent:
+        which = ", ".join(str(k) for k in summary.silent)
+        lines.append(f"silent or never heard, not landed: vehicle {which}")
+    lines.extend(f"warning: {e}" for e in summary.errors)
+    lines.append(f"log: {summary.log_dir}")
+    return "\n".join(lines)
+
+
+# --- The monitor -------------------------------------------------------------------------------
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, bytes | bytearray):
+        return bytes(value).decode("latin-1")
+    if isinstance(value, list | tuple):
+        return [_json_value(v) for v in value]
+    return value
+
+
+def message_json(message: Message, wall_s: float, mono_s: float) -> str:
+    fields = {k: _json_value(v) for k, v in message.to_dict().items() if k != "mavpackettype"}
+    doc = {
+        "wall_s": round(wall_s, 6),
+        "mono_s": round(mono_s, 6),
+        "sysid": int(message.get_srcSystem()),
+        "compid": int(message.get_srcComponent()),
+        "type": message.get_type(),
+        "fields": fields,
+    }
+    return json.dumps(doc, allow_nan=False, separators=(",", ":"))
+
+
+@dataclass
+class _VehicleLog:
+    jsonl: TextIO
+    csv_file: TextIO
+    csv: Any  # a csv.writer; the csv module's writer type is private
+
+
+class Monitor:
+    """Routes messages to each vehicle's state and logs; ``run`` waits for the fleet to land.
+
+    ``handle`` is the listener each connection calls on its reader thread; everything it
+    touches is behind one lock. The clocks and ``sleep`` are injected so that a test can run
+    the whole loop on a fake clock.
+    """
+
+    def __init__(
+        self,
+        plan: PlannedFleet,
+        targets: Sequence[VehicleTarget],
+        log_dir: Path,
+        *,
+        plan_dir: Path | None = None,
+        clock: Clock | None = None,
+        wall_clock: Callable[[], float] = time.time,
+        sleep: Callable[[float], None] = time.sleep,
+        out: TextIO | None = None,
+        silent_after_s: float = SILENT_S,
+        give_up_silent_s: float = GIVE_UP_SILENT_S,
+    ) -> None:
+        if len(targets) != len(plan.vehicles):
+            raise InputError(f"{len(targets)} link targets for {len(plan.vehicles)} vehicles")
+        self.plan = plan
+        self.targets = list(targets)
+        self.log_dir = log_dir
+        self._clock = clock or MonotonicClock()
+        self._wall = wall_clock
+        self._sleep = sleep
+        self.out = out if out is not None else sys.stdout
+        self.silent_after_s = silent_after_s
+        self.give_up_silent_s = give_up_silent_s
+        self._t0 = self._clock.now()
+        self._lock = threading.Lock()
+        self._closed = False
+        self._links: FleetLinks | None = None
+        self._requested: set[int] = set()
+        self.errors: list[str] = []
+        by_vehicle = {v.vehicle: v for v in plan.vehicles}
+        self.states: dict[int, VehicleState] = {
+            t.vehicle: VehicleState(by_vehicle[t.vehicle], plan.problem, plan.frame, t.sysid)
+            for t in self.targets
+        }
+        self._route: dict[tuple[LinkUrl, int], VehicleState] = {
+            (t.url, t.sysid): self.states[t.vehicle] for t in self.targets
+        }
+        self._by_sysid: dict[int, VehicleState] = {}
+        for t in self.targets:
+            self._by_sysid.setdefault(t.sysid, self.states[t.vehicle])
+        self._open_logs(plan_dir)
+        self._last_flush = self.now()
+
+    # -- files ----------------------------------------------------------------------------
+
+    def _open_logs(self, plan_dir: Path | None) -> None:
+        log_dir = self.log_dir
+        if log_dir.exists() and not log_dir.is_dir():
+            raise InputError(f"--log {log_dir}: exists and is not a directory")
+        if (log_dir / "telemetry.tlog").exists() or any(log_dir.glob("vehicle-*.jsonl")):
+            raise InputError(f"--log {log_dir}: already holds a flight log; give a new directory")
+        try:
+            log_dir.mkdir(parents=True, exist_ok=True)
+            if plan_dir is not None:
+                for name in (*PLAN_FILES, *(f"vehicle-{k}.waypoints" for k in self.states)):
+                    if (plan_dir / name).is_file():
+                        shutil.copyfile(plan_dir / name, log_dir / name)
+            self._tlog = TlogWriter(log_dir / "telemetry.tlog")
+            self._logs: dict[int, _VehicleLog] = {}
+            for k in self.states:
+                jsonl = (log_dir / f"vehicle-{k}.jsonl").open("w", encoding="utf-8")
+                csv_file = (log_dir / f"vehicle-{k}.csv").open("w", encoding="utf-8", newline="")
+                writer = csv.writer(csv_file, lineterminator="\n")
+                writer.writerow(CSV_COLUMNS)
+                self._logs[k] = _VehicleLog(jsonl, csv_file, writer)
+        except OSError as error:
+            raise InputError(f"--log {log_dir}: cannot write: {error}") from None
+
+    def flush(self) -> None:
+        with self._lock:
+            self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        if self._closed:
+            return
+        self._tlog.flush()
+        for log in self._logs.values():
+            log.jsonl.flush()
+            log.csv_file.flush()
+        self._last_flush = self.now()
+
+    def close(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._flush_locked()
+            self._closed = True
+            self._tlog.close()
+            for log in self._logs.values():
+                log.jsonl.close()
+                log.csv_file.close()
+
+    # -- messages -------------------------------------------------------------------------
+
+    def now(self) -> float:
+        """Seconds since the monitor started, on its monotonic clock."""
+        return self._clock.now() - self._t0
+
+    def attach(self, links: FleetLinks) -> None:
+        """Listen to every connection of ``links``; ask the vehicles for telemetry through them."""
+        self._links = links
+        for connection in links.connections():
+            connection.add_listener(functools.partial(self.handle, url=connection.url))
+
+    def handle(self, message: Message, url: LinkUrl | None = None) -> None:
+        """Take one message heard on ``url`` (None: any link). Never raises: it runs on a
+        connection's reader thread, which an exception would end."""
+        try:
+            self._handle(message, url)
+        except Exception as error:  # a malformed message must not stop the monitor
+            with self._lock:
+                if len(self.errors) < 20:
+                    kind = getattr(message, "get_type", lambda: type(message).__name__)()
+                    self.errors.append(f"a {kind} message was not taken: {error!r}")
+
+    def _handle(self, message: Message, url: LinkUrl | None) -> None:
+        kind = message.get_type()
+        with self._lock:
+            if self._closed:
+                return
+            now_s = self.now()
+            wall_s = self._wall()
+            if kind != "BAD_DATA":
+                self._tlog.write(message, wall_s)
+            if kind == "BAD_DATA" or message.get_srcComponent() != AUTOPILOT_COMPID:
+                return
+            sysid = message.get_srcSystem()
+            state = self._by_sysid.get(sysid) if url is None else self._route.get((url, sysid))
+            if state is None:
+                return
+            before = state.position
+            state.handle(message, now_s)
+            log = self._logs[state.vehicle]
+            if kind in LOGGED_TYPES:
+                log.jsonl.write(message_json(message, wall_s, now_s) + "\n")
+            if kind == "GLOBAL_POSITION_INT" and state.position is not before:
+                log.csv.writerow(_csv_row(state, wall_s, now_s))
+            if now_s - self._last_flush >= FLUSH_EVERY_S:
+                self._flush_locked()
+
+    # -- the loop -------------------------------------------------------------------------
+
+    def snapshots(self) -> list[VehicleSnapshot]:
+        with self._lock:
+            now_s = self.now()
+            return [state.snapshot(now_s) for state in self.states.values()]
+
+    def poll(self) -> bool:
+        """One tick: flush, ask newly heard vehicles for telemetry; True once all have landed."""
+        with self._lock:
+            if self.now() - self._last_flush >= FLUSH_EVERY_S:
+                self._flush_locked()
+            heard = [t for t in self.targets if self.states[t.vehicle].heard]
+        self._request_streams(heard)
+        return self.all_landed()
+
+    def all_landed(self) -> bool:
+        with self._lock:
+            return all(s.landed_and_disarmed for s in self.states.values() if not s.planned.empty)
+
+    def _waiting_for_silent(self) -> bool:
+        """Every vehicle still to land has been silent for give_up_silent_s (or never heard)."""
+        with self._lock:
+            now_s = self.now()
+            waiting = [
+                s for s in self.states.values() if not s.planned.empty and not s.landed_and_disarmed
+            ]
+            if not waiting:
+                return False
+            return all(
+                now_s - (s.last_heard_s if s.last_heard_s is not None else 0.0)
+                > self.give_up_silent_s
+                for s in waiting
+            )
+
+    def _request_streams(self, targets: Sequence[VehicleTarget]) -> None:
+        if self._links is None:
+            return
+        for target in targets:
+            if target.vehicle in self._requested:
+                continue
+            self._requested.add(target.vehicle)
+            link = self._links.link(target)
+            for message_id, hz in STREAM_RATES_HZ:
+                request = encoder.command_long_encode(
+                    target.sysid,
+                    AUTOPILOT_COMPID,
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    0,
+                    float(message_id),
+                    1e6 / hz,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                )
+                # Fire and forget: a vehicle that ignores it still streams at its own rates.
+                with contextlib.suppress(LinkError):
+                    link.send(request)
+
+    def run(self, timeout_s: float | None, view: bool = True) -> MonitorSummary:
+        """Until every vehicle with a mission has landed and disarmed, or ``timeout_s``.
+
+        Prints the live view (with ``view``) and then the summary to ``out``; Ctrl-C ends it
+        cleanly, with everything logged so far on disk and the summary marked interrupted.
+        """
+        live = LiveView(self.out, self.plan) if view else None
+        started = self.now()
+        timed_out = interrupted = gave_up = False
+        try:
+            while True:
+                done = self.poll()
+                if live is not None:
+                    live.update(self.snapshots(), self.now())
+                if done:
+                    break
+                if timeout_s is not None and self.now() - started >= timeout_s:
+                    timed_out = True
+                    break
+                if self._waiting_for_silent():
+                    gave_up = True
+                    break
+                self._sleep(TICK_S)
+        except KeyboardInterrupt:
+            interrupted = True
+        summary = self.finish(timed_out=timed_out, interrupted=interrupted, gave_up=gave_up)
+        if live is not None:
+            live.close(self.snapshots(), self.now())
+        print(format_summary(summary), file=self.out, flush=True)
+        return summary
+
+    def summary(
+        self, *, timed_out: bool = False, interrupted: bool = False, gave_up: bool = False
+    ) -> MonitorSummary:
+        snaps = self.snapshots()
+        problem = self.plan.problem
+        ids = tuple(s.id for s in problem.sensors)
+        total = fleet_collected((s.collected for s in snaps), problem.n)
+        done = set(collected_sensors(total, problem.data))
+        fraction = tuple(float(min(1.0, t / v)) for t, v in zip(total, problem.data, strict=True))
+        vehicles = []
+        silent = []
+        for snap in snaps:
+            own = [i for i in sorted(done) if snap.collected[i] > 0.0]
+            vehicles.append(
+                VehicleSummary(
+                    vehicle=snap.vehicle,
+                    sysid=snap.sysid,
+                    counts=snap.counts,
+                    heard=snap.heard,
+                    planned_s=snap.planned_s,
+                    flown_s=snap.flown_s,
+                    items_done=snap.items_done,
+                    items_total=snap.items_total,
+                    reached=len(snap.reached),
+                    landed=snap.landed_and_disarmed,
+                    silent_s=snap.silent_s,
+                    mode=snap.mode,
+                    phase=str(snap.phase),
+                    sensors=tuple(ids[i] for i in own),
+                )
+            )
+            quiet = snap.silent_s is None or snap.silent_s > self.silent_after_s
+            if snap.counts and not snap.landed_and_disarmed and quiet:
+                silent.append(snap.vehicle)
+        with self._lock:
+            errors = tuple(self.errors)
+        return MonitorSummary(
+            vehicles=tuple(vehicles),
+            sensor_ids=ids,
+            fraction=fraction,
+            collected=tuple(ids[i] for i in sorted(done)),
+            missing=tuple(ids[i] for i in range(problem.n) if i not in done),
+            all_landed=self.all_landed(),
+            timed_out=timed_out,
+            interrupted=interrupted,
+            gave_up=gave_up,
+            silent=tuple(silent),
+            log_dir=str(self.log_dir),
+            elapsed_s=self.now(),
+            errors=errors,
+        )
+
+    def finish(
+        self, *, timed_out: bool = False, interrupted: bool = False, gave_up: bool = False
+    ) -> MonitorSummary:
+        """The summary; the logs closed and ``summary.json`` written beside them."""
+        summary = self.summary(timed_out=timed_out, interrupted=interrupted, gave_up=gave_up)
+        self.close()
+        with contextlib.suppress(OSError):
+            text = json.dumps(asdict(summary), indent=1, allow_nan=False) + "\n"
+            (self.log_dir / "summary.json").write_text(text, encoding="utf-8")
+        return summary
+
+
+def _csv_row(state: VehicleState, wall_s: float, mono_s: float) -> list[str]:
+    p = state.position
+    assert p is not None
+    return [
+        f"{wall_s:.6f}",
+        repr(mono_s),
+        "" if p.boot_s is None else f"{p.boot_s:.3f}",
+        e7_text(p.lat_e7),
+        e7_text(p.lon_e7),
+        f"{p.alt_rel_m:.3f}",
+        f"{p.east_m:.3f}",
+        f"{p.north_m:.3f}",
+        f"{p.up_m:.3f}",
+        f"{p.speed_m_s:.2f}",
+        state.mode,
+        str(int(state.armed)),
+        str(int(state.in_air)),
+        "" if state.current_seq is None else str(state.current_seq),
+    ]
+
+
+# --- The command line --------------------------------------------------------------------------
+
+
+def open_monitor(
+    plan_dir: Path,
+    targets: Sequence[VehicleTarget],
+    links: FleetLinks,
+    log_dir: Path | None = None,
+    *,
+    plan: PlannedFleet | None = None,
+) -> Monitor:
+    """A monitor for the plan in ``plan_dir``, listening on ``links`` from now on.
+
+    For ``ftpgcs plan --upload ... --start --watch``: open it before starting the missions,
+    so that it sees the take-off, then ``run`` it once they are started.
+    """
+    plan = plan if plan is not None else load_plan(plan_dir)
+    monitor = Monitor(plan, targets, log_dir or default_log_dir(plan_dir), plan_dir=plan_dir)
+    monitor.attach(links)
+    return monitor
+
+
+def _sysids(text: str | None) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        return [int(part) for part in text.split(",")]
+    except ValueError:
+        raise InputError(f"--sysids {text!r}: expected whole numbers separated by commas") from None
+
+
+def run_monitor(args: argparse.Namespace) -> int:
+    """``ftpgcs monitor --plan DIR URL... [--sysids 1,2] [--log DIR] [--timeout S]``.
+
+    The options it reads, for the parser in cli.py::
+
+        m = sub.add_parser("monitor", help="watch the fleet fly its missions; log telemetry")
+        m.add_argument("urls", nargs="+", metavar="URL",
+                       help="link URL(s): once per vehicle in order, or once for all")
+        m.add_argument("--plan", required=True, help="the directory ftpgcs plan wrote")
+        m.add_argument("--sysids", help="system ids of the vehicles in order, e.g. 1,2,3")
+        m.add_argument("--log", help="log directory (default: PLAN/flight-YYYYMMDD-HHMMSS)")
+        m.add_argument("--timeout", type=float, help="seconds (default: 2 x longest + 300)")
+        m.set_defaults(func=run_monitor)
+
+    Exit status: 0 when every vehicle with a mission has landed and disarmed; 3 on timeout
+    or when a vehicle went silent (the summary names it); 130 on Ctrl-C; 2 for bad input.
+    An FtpgcsError is printed as one line, as ``ftpgcs.cli.main`` does.
+    """
+    try:
+        plan_dir = Path(args.plan)
+        plan = load_plan(plan_dir)
+        targets = fleet_targets(args.urls, len(plan.vehicles), _sysids(args.sysids))
+        log_dir = Path(args.log) if args.log else default_log_dir(plan_dir)
+        timeout_s = args.timeout if args.timeout is not None else default_timeout_s(plan)
+        if timeout_s <= 0:
+            raise InputError(f"--timeout {timeout_s:g}: must be > 0 seconds")
+        with FleetLinks(targets) as links:
+            monitor = open_monitor(plan_dir, targets, links, log_dir, plan=plan)
+            where = ", ".join(f"{t.vehicle}: sysid {t.sysid} on {t.url}" for t in targets)
+            print(
+                f"monitoring {len(targets)} vehicles ({where}); logging to {log_dir}/; "
+                f"timeout {timeout_s:.0f} s; Ctrl-C ends",
+                flush=True,
+            )
+            summary = monitor.run(timeout_s, view=True)
+        return summary.exit_code
+    except FtpgcsError as error:
+        print(f"ftpgcs: error: {error}", file=sys.stderr)
+        return error.exit_code
+
+
+__all__ = [
+    "CSV_COLUMNS",
+    "LOGGED_TYPES",
+    "Monitor",
+    "MonitorSummary",
+    "VehicleSummary",
+    "default_log_dir",
+    "default_timeout_s",
+    "format_summary",
+    "load_plan",
+    "message_json",
+    "open_monitor",
+    "run_monitor",
+]

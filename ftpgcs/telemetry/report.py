@@ -1,0 +1,432 @@
+"""ftpgcs report LOGDIR: planned against flown time, and each sensor's data as the flight got it."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import PatchCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch
+
+from ftpgcs.errors import FtpgcsError, InputError
+from ftpgcs.formats.atomic import write_bytes, write_text
+from ftpgcs.formats.plot import track_points, vehicle_colour
+from ftpgcs.geodesy import LocalFrame
+from ftpgcs.telemetry.listener import CSV_COLUMNS, load_plan
+from ftpgcs.telemetry.state import DataTally, PlannedFleet, collected_sensors
+
+FORMAT = "ftpgcs-flight-report"
+VERSION = 1
+_DPI = 100
+_DONE_FACE, _DONE_EDGE = "#dcefdc", "#7fbf7f"
+_SHORT_FACE, _SHORT_EDGE = "#f8dcdc", "#d98c8c"
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One row of vehicle-K.csv, as the report needs it."""
+
+    mono_s: float
+    boot_s: float | None
+    lat_deg: float
+    lon_deg: float
+    alt_rel_m: float
+    armed: bool
+    in_air: bool
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    log_dir: Path
+    plan: PlannedFleet
+    samples: tuple[tuple[Sample, ...], ...]
+    """Per vehicle, in plan order."""
+    tracks_m: tuple[np.ndarray, ...]
+    """Per vehicle, the samples' (east, north, up) metres as a (k, 3) array."""
+
+
+@dataclass(frozen=True)
+class FlownVehicle:
+    vehicle: int
+    counts: bool
+    """False for an empty mission."""
+    samples: int
+    planned_s: float
+    flown_s: float
+    flew: bool
+    landed: bool
+    """Landed and disarmed after having flown, within the log."""
+    clock: str
+    """Which clock timed the flight: "vehicle" (time_boot_ms), "ground station", or ""."""
+    distance_m: float
+    collected: tuple[float, ...]
+    """Data this vehicle's flown track collected from each sensor."""
+
+
+@dataclass(frozen=True)
+class SensorOutcome:
+    id: str
+    data: float
+    collected: float
+    fraction: float
+    complete: bool
+
+
+@dataclass(frozen=True)
+class FlightReport:
+    log_dir: str
+    scenario: str
+    vehicles: tuple[FlownVehicle, ...]
+    sensors: tuple[SensorOutcome, ...]
+
+    @property
+    def missing(self) -> tuple[str, ...]:
+        return tuple(s.id for s in self.sensors if not s.complete)
+
+    @property
+    def all_collected(self) -> bool:
+        return not self.missing
+
+
+# --- Reading a log directory -------------------------------------------------------------------
+
+
+def _float(text: str, path: Path, line: int, column: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise InputError(f"{path}: line {line}: {column} {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise InputError(f"{path}: line {line}: {column} {text!r} is not finite")
+    return value
+
+
+def read_samples(path: Path) -> tuple[Sample, ...]:
+    """The position samples of one vehicle-K.csv, as ``ftpgcs monitor`` wrote them."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(
+            f"{path.parent}: no {path.name}; not a log written by ftpgcs monitor"
+        ) from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise InputError(f"{path}: cannot read: {error}") from None
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows or tuple(rows[0]) != CSV_COLUMNS:
+        raise InputError(f"{path}: line 1: expected the header {','.join(CSV_COLUMNS)}")
+    col = {name: k for k, name in enumerate(CSV_COLUMNS)}
+    samples = []
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(CSV_COLUMNS):
+            if line == len(rows) and len(row) < len(CSV_COLUMNS):
+                break  # the last row cut short by an interrupted write
+            raise InputError(f"{path}: line {line}: expected {len(CSV_COLUMNS)} fields")
+        boot = row[col["boot_s"]]
+        samples.append(
+            Sample(
+                mono_s=_float(row[col["mono_s"]], path, line, "mono_s"),
+                boot_s=None if boot == "" else _float(boot, path, line, "boot_s"),
+                lat_deg=_float(row[col["lat_deg"]], path, line, "lat_deg"),
+                lon_deg=_float(row[col["lon_deg"]], path, line, "lon_deg"),
+                alt_rel_m=_float(row[col["alt_rel_m"]], path, line, "alt_rel_m"),
+                armed=row[col["armed"]] == "1",
+                in_air=row[col["in_air"]] == "1",
+            )
+        )
+    return tuple(samples)
+
+
+def read_log(log_dir: Path) -> FlightLog:
+    """A log directory: the plan's copies and every vehicle's samples; InputError if not one."""
+    if not log_dir.is_dir():
+        raise InputError(f"{log_dir}: not a directory (expected a log written by ftpgcs monitor)")
+    plan = load_plan(log_dir)
+    samples = tuple(read_samples(log_dir / f"vehicle-{v.vehicle}.csv") for v in plan.vehicles)
+    tracks = tuple(_local(plan.frame, s) for s in samples)
+    return FlightLog(log_dir, plan, samples, tracks)
+
+
+def _local(frame: LocalFrame, samples: Sequence[Sample]) -> np.ndarray:
+    """(k, 3) east/north/up of the samples, converted one by one as the monitor did, so the
+    numbers are the monitor's to the last bit (the CSV's east/north are rounded to mm)."""
+    if not samples:
+        return np.zeros((0, 3))
+    points = []
+    for s in samples:
+        east, north, _ = frame.to_local(s.lat_deg, s.lon_deg)
+        points.append((east, north, s.alt_rel_m))
+    return np.array(points, dtype=float)
+
+
+def _flight_time(samples: Sequence[Sample]) -> tuple[float, bool, bool, str]:
+    """(flown_s, flew, landed, clock): first armed sample in the air to the first one after
+    it that is down and disarmed (or to the last sample, if it never landed)."""
+    start = next((k for k, s in enumerate(samples) if s.armed and s.in_air), None)
+    if start is None:
+        return 0.0, False, False, ""
+    end = next(
+        (
+            k
+            for k in range(start + 1, len(samples))
+            if not samples[k].armed and not samples[k].in_air
+        ),
+        None,
+    )
+    landed = end is not None
+    last = samples[end if end is not None else -1]
+    first = samples[start]
+    if first.boot_s is not None and last.boot_s is not None and last.boot_s >= first.boot_s:
+        return last.boot_s - first.boot_s, True, landed, "vehicle"
+    return max(0.0, last.mono_s - first.mono_s), True, landed, "ground station"
+
+
+def flight_report(log: FlightLog) -> FlightReport:
+    problem = log.plan.problem
+    vehicles = []
+    for planned, samples, points in zip(log.plan.vehicles, log.samples, log.tracks_m, strict=True):
+        tally = DataTally(problem)
+        for s, p in zip(samples, points, strict=True):
+            tally.add(p, s.boot_s, s.mono_s)
+        flown_s, flew, landed, clock = _flight_time(samples)
+        distance = float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+        vehicles.append(
+            FlownVehicle(
+                vehicle=planned.vehicle,
+                counts=not planned.empty,
+                samples=len(samples),
+                planned_s=planned.planned_time_s,
+                flown_s=flown_s,
+                flew=flew,
+                landed=landed,
+                clock=clock,
+                distance_m=distance,
+                collected=tuple(float(x) for x in tally.collected),
+            )
+        )
+    total = np.sum([v.collected for v in vehicles], axis=0) if vehicles else np.zeros(problem.n)
+    done = set(collected_sensors(total, problem.data))
+    sensors = tuple(
+        SensorOutcome(
+            s.id,
+            float(s.data),
+            float(total[i]),
+            float(min(1.0, total[i] / s.data)),
+            i in done,
+        )
+        for i, s in enumerate(problem.sensors)
+    )
+    return FlightReport(str(log.log_dir), log.plan.scenario.name, tuple(vehicles), sensors)
+
+
+def report_json(report: FlightReport) -> dict[str, Any]:
+    ids = [s.id for s in report.sensors]
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "log_dir": report.log_dir,
+        "scenario": report.scenario,
+        "estimate": "the rate model integrated along the flown position samples",
+        "vehicles": [
+            {
+                "vehicle": v.vehicle,
+                "empty_mission": not v.counts,
+                "samples": v.samples,
+                "planned_s": v.planned_s,
+                "flown_s": v.flown_s,
+                "flown_over_planned": v.flown_s / v.planned_s
+                if v.planned_s > 0 and v.flew
+                else None,
+                "flew": v.flew,
+                "landed": v.landed,
+                "clock": v.clock,
+                "distance_m": v.distance_m,
+                "collected": {ids[i]: a for i, a in enumerate(v.collected) if a > 0.0},
+            }
+            for v in report.vehicles
+        ],
+        "sensors": [
+            {
+                "id": s.id,
+                "data": s.data,
+                "collected": s.collected,
+                "fraction": s.fraction,
+                "complete": s.complete,
+            }
+            for s in report.sensors
+        ],
+        "all_collected": report.all_collected,
+        "missing": list(report.missing),
+    }
+
+
+def format_report(report: FlightReport) -> str:
+    lines = [
+        f"flight log {report.log_dir} (scenario {report.scenario}, {len(report.vehicles)} "
+        f"vehicles, {len(report.sensors)} sensors)",
+        f"{'vehicle':>7}  {'planned_s':>9}  {'flown_s':>9}  {'flown/plan':>10}  "
+        f"{'samples':>7}  landed",
+    ]
+    for v in report.vehicles:
+        if not v.counts:
+            lines.append(f"{v.vehicle:>7}  empty mission")
+            continue
+        ratio = f"{v.flown_s / v.planned_s:>10.3f}" if v.planned_s > 0 and v.flew else f"{'-':>10}"
+        landed = (
+            "yes"
+            if v.landed
+            else ("no (not landed by the end of the log)" if v.flew else "never flew")
+        )
+        times = f"{v.planned_s:>9.1f}  {v.flown_s:>9.1f}"
+        lines.append(f"{v.vehicle:>7}  {times}  {ratio}  {v.samples:>7}  {landed}")
+    width = max(6, *(len(s.id) for s in report.sensors))
+    lines.append(f"{'sensor':<{width}}  {'data':>10}  {'collected':>10}  fraction")
+    for s in report.sensors:
+        mark = "" if s.complete else "  SHORT"
+        lines.append(
+            f"{s.id:<{width}}  {s.data:>10.4g}  {s.collected:>10.4g}  {s.fraction:>8.1%}{mark}"
+        )
+    if report.all_collected:
+        lines.append(
+            f"all {len(report.sensors)} sensors' data collected (estimated along the flown tracks)"
+        )
+    else:
+        short = ", ".join(f"{s.id} ({s.fraction:.1%})" for s in report.sensors if not s.complete)
+        lines.append(f"not collected: {short}")
+    return "\n".join(lines)
+
+
+# --- The picture -------------------------------------------------------------------------------
+
+
+def render_report_png(log: FlightLog, report: FlightReport) -> bytes:
+    """Flown tracks (solid) over the planned ones (dashed), disks green when collected."""
+    plan = log.plan
+    problem = plan.problem
+    r = problem.disk_radius_m
+    m = len(plan.vehicles)
+    figure = Figure(figsize=(9.0, 7.5), dpi=_DPI)
+    figure.set_layout_engine("constrained")
+    FigureCanvasAgg(figure)
+    ax = figure.add_subplot()
+    faces = [_DONE_FACE if s.complete else _SHORT_FACE for s in report.sensors]
+    edges = [_DONE_EDGE if s.complete else _SHORT_EDGE for s in report.sensors]
+    ax.add_collection(
+        PatchCollection(
+            [Circle((s.east_m, s.north_m), r) for s in problem.sensors],
+            facecolor=faces,
+            edgecolor=edges,
+            linewidth=0.8,
+            zorder=1,
+        )
+    )
+    xy = problem.xy_m
+    ax.scatter(xy[:, 0], xy[:, 1], s=10, color="black", zorder=5)
+    for s, outcome in zip(problem.sensors, report.sensors, strict=True):
+        ax.annotate(
+            f"{s.id} {outcome.fraction:.0%}",
+            (s.east_m, s.north_m),
+            xytext=(3, 3),
+            textcoords="offset points",
+            fontsize=7,
+            color="#444444",
+            zorder=6,
+        )
+    handles: list[Line2D] = []
+    extent = [xy[:, 0].min() - r, xy[:, 0].max() + r, xy[:, 1].min() - r, xy[:, 1].max() + r]
+    for k, (vehicle, flown, points) in enumerate(
+        zip(plan.plan.vehicles, report.vehicles, log.tracks_m, strict=True), start=1
+    ):
+        colour = vehicle_colour(k, m)
+        planned = np.array(track_points(vehicle.legs), dtype=float).reshape(-1, 3)
+        ax.plot(
+            planned[:, 0],
+            planned[:, 1],
+            color=colour,
+            linewidth=1.0,
+            linestyle="--",
+            alpha=0.7,
+            zorder=2,
+        )
+        if len(points):
+            ax.plot(points[:, 0], points[:, 1], color=colour, linewidth=1.8, zorder=3)
+            extent = [
+                min(extent[0], float(points[:, 0].min())),
+                max(extent[1], float(points[:, 0].max())),
+                min(extent[2], float(points[:, 1].min())),
+                max(extent[3], float(points[:, 1].max())),
+            ]
+        if flown.counts:
+            label = f"vehicle {k}: flown {flown.flown_s:.0f} s / planned {flown.planned_s:.0f} s"
+            if flown.flew and not flown.landed:
+                label += " (not landed)"
+        else:
+            label = f"vehicle {k}: empty mission"
+        handles.append(Line2D([], [], color=colour, linewidth=1.8, label=label))
+    ax.scatter([0.0], [0.0], marker="*", s=220, color="black", edgecolor="white", zorder=7)
+    pad = 0.04 * max(extent[1] - extent[0], extent[3] - extent[2], 1.0)
+    ax.set_xlim(extent[0] - pad, extent[1] + pad)
+    ax.set_ylim(extent[2] - pad, extent[3] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("east of the base (m)")
+    ax.set_ylabel("north of the base (m)")
+    verdict = (
+        "every sensor's data collected"
+        if report.all_collected
+        else f"not collected: {', '.join(report.missing)}"
+    )
+    ax.set_title(f"{report.scenario}: flown (solid) over planned (dashed)\n{verdict}", fontsize=10)
+    key = [
+        Line2D([], [], color="grey", linewidth=1.8, label="flown"),
+        Line2D([], [], color="grey", linewidth=1.0, linestyle="--", label="planned"),
+        Patch(facecolor=_DONE_FACE, edgecolor=_DONE_EDGE, label="collected"),
+        Patch(facecolor=_SHORT_FACE, edgecolor=_SHORT_EDGE, label="short"),
+    ]
+    ax.legend(handles=[*handles, *key], fontsize=7.5, loc="best")
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=_DPI, metadata={"Software": None})
+    return buffer.getvalue()
+
+
+# --- The command line --------------------------------------------------------------------------
+
+
+def run_report(args: argparse.Namespace) -> int:
+    """``ftpgcs report LOGDIR``: one positional argument, ``logdir``::
+
+        r = sub.add_parser("report", help="planned against flown, from a monitor's log dir")
+        r.add_argument("logdir", help="the directory ftpgcs monitor logged to")
+        r.set_defaults(func=run_report)
+
+    Prints the table, writes LOGDIR/report.json and LOGDIR/report.png. Exit status: 0 when
+    every sensor's data was collected, 1 when not (they are named), 2 for a bad log directory
+    (one line on stderr, as ``ftpgcs.cli.main`` prints errors).
+    """
+    try:
+        log_dir = Path(args.logdir)
+        log = read_log(log_dir)
+        report = flight_report(log)
+        text = json.dumps(report_json(report), indent=1, allow_nan=False) + "\n"
+        png = render_report_png(log, report)
+        try:
+            write_text(log_dir / "report.json", text)
+            write_bytes(log_dir / "report.png", png)
+        except OSError as error:
+            raise InputError(f"{log_dir}: cannot write the report: {error}") from None
+    except FtpgcsError as error:
+        print(f"ftpgcs: error: {error}", file=sys.stderr)
+        return error.exit_code
+    print(format_report(report))
+    print(f"wrote {log_dir / 'report.json'} and {log_dir / 'report.png'}")
+    return 0 if report.all_collected else 1

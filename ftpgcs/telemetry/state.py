@@ -1,0 +1,774 @@
+"""What each vehicle is doing, from the messages it sends: pure, no I/O, driven by handle()."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from ftpgcs.geodesy import LocalFrame
+from ftpgcs.mission import Firmware, MavCmd, MavFrame, Mission, MissionItem
+from ftpgcs.planning.plan import FlightPlan, Point
+from ftpgcs.planning.problem import Problem
+from ftpgcs.planning.radio import leg_data
+from ftpgcs.scenario import Scenario
+
+FloatArray = NDArray[np.float64]
+Message = Any  # a pymavlink message; pymavlink ships no type hints
+
+# --- MAVLink values this module reads (the dialect's numbers, named) -----------------------
+
+AUTOPILOT_GENERIC = 0
+AUTOPILOT_ARDUPILOT = 3
+AUTOPILOT_INVALID = 8  # a GCS or a component that is not a flight controller
+AUTOPILOT_PX4 = 12
+MAV_TYPE_GCS = 6
+MODE_FLAG_SAFETY_ARMED = 128
+
+LANDED_UNDEFINED = 0
+LANDED_ON_GROUND = 1
+LANDED_IN_AIR = 2
+LANDED_TAKEOFF = 3
+LANDED_LANDING = 4
+LANDED_STATE_NAME = {0: "undefined", 1: "on ground", 2: "in air", 3: "taking off", 4: "landing"}
+
+MISSION_STATE_COMPLETE = 5
+_UINT16_MAX = 65535
+
+# ArduCopter custom_mode numbers (ArduCopter/mode.h).
+COPTER_MODES: Mapping[int, str] = MappingProxyType(
+    {
+        0: "STABILIZE",
+        1: "ACRO",
+        2: "ALT_HOLD",
+        3: "AUTO",
+        4: "GUIDED",
+        5: "LOITER",
+        6: "RTL",
+        7: "CIRCLE",
+        9: "LAND",
+        11: "DRIFT",
+        13: "SPORT",
+        14: "FLIP",
+        15: "AUTOTUNE",
+        16: "POSHOLD",
+        17: "BRAKE",
+        18: "THROW",
+        19: "AVOID_ADSB",
+        20: "GUIDED_NOGPS",
+        21: "SMART_RTL",
+        22: "FLOWHOLD",
+        23: "FOLLOW",
+        24: "ZIGZAG",
+        25: "SYSTEMID",
+        26: "AUTOROTATE",
+        27: "AUTO_RTL",
+        28: "TURTLE",
+    }
+)
+# PX4 packs its mode into custom_mode: main mode in bits 16-23, sub mode in 24-31
+# (px4_custom_mode.h); names as QGroundControl shows them.
+PX4_MAIN_MODES: Mapping[int, str] = MappingProxyType(
+    {
+        1: "MANUAL",
+        2: "ALTCTL",
+        3: "POSCTL",
+        4: "AUTO",
+        5: "ACRO",
+        6: "OFFBOARD",
+        7: "STABILIZED",
+        8: "RATTITUDE",
+        9: "SIMPLE",
+        10: "TERMINATION",
+    }
+)
+PX4_AUTO_SUB_MODES: Mapping[int, str] = MappingProxyType(
+    {
+        1: "READY",
+        2: "TAKEOFF",
+        3: "LOITER",
+        4: "MISSION",
+        5: "RTL",
+        6: "LAND",
+        8: "FOLLOW_TARGET",
+        9: "PRECLAND",
+        10: "VTOL_TAKEOFF",
+    }
+)
+PX4_POSCTL_SUB_MODES: Mapping[int, str] = MappingProxyType({1: "ORBIT", 2: "SLOW"})
+
+_MISSION_MODES = frozenset({"AUTO", "AUTO.MISSION"})
+_RETURN_MODES = frozenset({"RTL", "SMART_RTL", "AUTO_RTL", "AUTO.RTL"})
+_LAND_MODES = frozenset({"LAND", "AUTO.LAND", "AUTO.PRECLAND"})
+_TAKEOFF_MODES = frozenset({"AUTO.TAKEOFF", "THROW"})
+# ArduCopter's start (commands.start_mission) takes off in GUIDED before switching to AUTO.
+_GUIDED_MODES = frozenset({"GUIDED"})
+
+
+def mode_name(autopilot: int, custom_mode: int) -> str:
+    """The flight mode's name as the autopilot's own ground stations show it.
+
+    >>> mode_name(3, 3), mode_name(3, 6)
+    ('AUTO', 'RTL')
+    >>> mode_name(12, (4 << 16) | (4 << 24)), mode_name(12, 3 << 16)
+    ('AUTO.MISSION', 'POSCTL')
+    >>> mode_name(3, 99), mode_name(0, 7)
+    ('MODE 99', 'MODE 7')
+    """
+    if autopilot == AUTOPILOT_ARDUPILOT:
+        return COPTER_MODES.get(custom_mode, f"MODE {custom_mode}")
+    if autopilot == AUTOPILOT_PX4:
+        main = (custom_mode >> 16) & 0xFF
+        sub = (custom_mode >> 24) & 0xFF
+        main_name = PX4_MAIN_MODES.get(main)
+        if main_name is None:
+            return f"MODE {custom_mode}"
+        subs = {4: PX4_AUTO_SUB_MODES, 3: PX4_POSCTL_SUB_MODES}.get(main)
+        if subs is None or sub == 0:
+            return main_name
+        return f"{main_name}.{subs.get(sub, str(sub))}"
+    return f"MODE {custom_mode}"
+
+
+# --- The plan, as the telemetry needs it -------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PlannedVehicle:
+    """One vehicle's mission as uploaded, with its items' targets in local metres."""
+
+    vehicle: int
+    items: tuple[MissionItem, ...]
+    """Indexed by seq as the vehicle numbers them (ArduPilot: home at 0; PX4: none)."""
+    targets: Mapping[int, Point]
+    """(east_m, north_m, up_m) of every positional item, by seq."""
+    planned_time_s: float
+    """The mission's time in the model as written (plan.json mission_time_s)."""
+    sensors: tuple[int, ...] = ()
+    """Indices of the sensors the plan has this vehicle collect from."""
+
+    @classmethod
+    def from_mission(
+        cls,
+        mission: Mission,
+        frame: LocalFrame,
+        planned_time_s: float,
+        sensors: Iterable[int] = (),
+    ) -> PlannedVehicle:
+        targets: dict[int, Point] = {}
+        for item in mission.items:
+            if item.is_home or item.command not in _NAV_COMMANDS:
+                continue
+            east, north, _ = frame.to_local(item.lat_deg, item.lon_deg)
+            up = float(item.z)
+            if item.frame in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT):
+                up -= mission.home_alt_amsl_m
+            targets[item.seq] = (float(east), float(north), up)
+        return cls(
+            mission.vehicle,
+            mission.items,
+            MappingProxyType(targets),
+            float(planned_time_s),
+            tuple(sorted(sensors)),
+        )
+
+    @property
+    def flight_items(self) -> tuple[MissionItem, ...]:
+        return tuple(item for item in self.items if not item.is_home)
+
+    @property
+    def empty(self) -> bool:
+        """Nothing to fly: such a vehicle does not count towards the fleet having landed."""
+        return not self.flight_items
+
+    def item_number(self, seq: int | None) -> int | None:
+        """k (1-based) of the flight item ``seq``, as in "item k of N"; None if not one."""
+        for k, item in enumerate(self.flight_items, start=1):
+            if item.seq == seq:
+                return k
+        return None
+
+    def nav_from(self, seq: int) -> MissionItem | None:
+        """The first navigation item at or after ``seq`` (DO items are passed in an instant)."""
+        for item in self.flight_items:
+            if item.seq >= seq and item.seq in self.targets:
+                return item
+            if item.seq >= seq and item.command == MavCmd.NAV_RETURN_TO_LAUNCH:
+                return item
+        return None
+
+    def previous_target(self, seq: int) -> Point:
+        """Where the vehicle flies from towards item ``seq``: the last target before it."""
+        before = [s for s in self.targets if s < seq]
+        return self.targets[max(before)] if before else (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class PlannedFleet:
+    """What was planned, for every vehicle: what the monitor, the view and the report share."""
+
+    scenario: Scenario
+    plan: FlightPlan
+    firmware: Firmware
+    vehicles: tuple[PlannedVehicle, ...]
+
+    @property
+    def problem(self) -> Problem:
+        return self.scenario.problem
+
+    @property
+    def frame(self) -> LocalFrame:
+        return self.scenario.frame
+
+
+_NAV_COMMANDS = frozenset(
+    {MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_TIME, MavCmd.NAV_LAND, MavCmd.NAV_TAKEOFF}
+)
+
+# --- Data gathered along the flown track -------------------------------------------------------
+
+ALT_TOLERANCE_M = 1.0
+"""How far outside [h0, h] a flown altitude still counts as inside the cylinder.
+
+A copter holding the cruise altitude h reads 60.2 m as often as 59.8 m; the model's cylinder
+ends exactly at h, so without this slack half the samples of a perfect flight would count
+for nothing. 1 m of slack moves the edge of the cylinder from R to at most sqrt(r^2+(h+1)^2),
+about 0.6 % further for the paper's radio: the estimate stays close to the model.
+"""
+MAX_GAP_S = 5.0
+"""Between two position samples further apart than this, nothing is counted: over a
+telemetry gap we do not know where the vehicle was, and the estimate must not guess high."""
+DATA_TOLERANCE = 1e-9
+"""A sensor counts as collected when the estimate is within this fraction of V (as evaluate)."""
+
+
+class DataTally:
+    """Data each sensor has given one vehicle along its flown track, from position samples.
+
+    Consecutive samples are joined by straight legs flown at constant speed, and the paper's
+    rate model (``leg_data``) integrated along each. Sample times are the vehicle's own clock
+    (time_boot_ms) where it gives one: a simulation run faster than real time then collects
+    what its vehicles do, not what the wall clock says. Where the vehicle gives no time, the
+    ground station's clock is used; a leg between samples on different clocks is not counted.
+    """
+
+    def __init__(
+        self,
+        problem: Problem,
+        *,
+        alt_tolerance_m: float = ALT_TOLERANCE_M,
+        max_gap_s: float = MAX_GAP_S,
+    ) -> None:
+        self._problem = problem
+        self._xy = problem.xy_m
+        self._tree = cKDTree(self._xy)
+        self._r = problem.disk_radius_m
+        self._h0 = problem.fleet.min_alt_m - alt_tolerance_m
+        self._h = problem.fleet.cruise_alt_m + alt_tolerance_m
+        self._max_gap_s = max_gap_s
+        self.collected: FloatArray = np.zeros(problem.n)
+        self.counted_s = 0.0
+        """Time covered by the legs counted."""
+        self.gap_s = 0.0
+        """Time between samples that was not counted (gaps, clock changes)."""
+        self._last: tuple[bool, float, FloatArray] | None = None
+
+    def add(self, point_m: Sequence[float], vehicle_s: float | None, gcs_s: float) -> None:
+        """One position sample: (east, north, up) metres at vehicle time (or None) and GCS time."""
+        point = np.asarray(point_m, dtype=float)
+        on_vehicle_clock = vehicle_s is not None
+        t = vehicle_s if vehicle_s is not None else gcs_s
+        last = self._last
+        if last is not None and last[0] == on_vehicle_clock:
+            dt = t - last[1]
+            if dt == 0.0:
+                return  # the same sample again (a repeated message)
+            if dt < 0.0:
+                self._last = (on_vehicle_clock, t, point)  # a reboot: start a new track
+                return
+            if dt > self._max_gap_s:
+                self.gap_s += dt
+            else:
+                self._integrate(last[2], point, dt)
+        self._last = (on_vehicle_clock, t, point)
+
+    def _integrate(self, start: FloatArray, end: FloatArray, dt: float) -> None:
+        middle = 0.5 * (start[:2] + end[:2])
+        reach = self._r + 0.5 * math.hypot(*(end[:2] - start[:2])) + 1e-6
+        near = self._tree.query_ball_point(middle, reach)
+        self.counted_s += dt
+        if not near:
+            return
+        idx = np.asarray(near, dtype=np.int64)
+        self.collected[idx] += leg_data(
+            start, end, dt, self._xy[idx], self._problem.radio, self._r, self._h0, self._h
+        )
+
+
+def fleet_collected(per_vehicle: Iterable[Sequence[float] | FloatArray], n: int) -> FloatArray:
+    """Data collected from each of n sensors, summed over the fleet."""
+    total = np.zeros(n)
+    for collected in per_vehicle:
+        total += np.asarray(collected, dtype=float)
+    return total
+
+
+def collected_sensors(total: Sequence[float] | FloatArray, required: FloatArray) -> list[int]:
+    """Indices of the sensors whose data is all in (to DATA_TOLERANCE)."""
+    got = np.asarray(total, dtype=float)
+    return [int(i) for i in np.flatnonzero(got >= required * (1.0 - DATA_TOLERANCE))]
+
+
+# --- One vehicle's state -----------------------------------------------------------------------
+
+
+class Phase(StrEnum):
+    UNKNOWN = "unknown"  # not heard yet
+    ON_GROUND = "on ground"
+    TAKEOFF = "takeoff"
+    TRANSIT = "transit"
+    DIVE = "dive"
+    HOVER = "hover"
+    CLIMB = "climb"
+    RETURN = "return"
+    LAND = "land"
+    OFF_MISSION = "off mission"  # in the air in a mode that does not fly the mission
+
+
+@dataclass(frozen=True)
+class Position:
+    lat_deg: float
+    lon_deg: float
+    alt_rel_m: float
+    east_m: float
+    north_m: float
+    up_m: float
+    speed_m_s: float
+    """Ground speed."""
+    climb_m_s: float
+    boot_s: float | None
+    """The vehicle's clock (time_boot_ms) when it sent this, if it gave one."""
+    lat_e7: int = 0
+    lon_e7: int = 0
+
+
+@dataclass(frozen=True)
+class StatusText:
+    time_s: float
+    severity: int
+    text: str
+
+
+STATUS_KEPT = 5
+SILENT_S = 5.0
+"""A vehicle not heard for this long is shown, and summed up, as silent (telemetry streams
+at 1-10 Hz, and a HEARTBEAT comes every second)."""
+AIRBORNE_ALT_M = 1.0
+"""Without EXTENDED_SYS_STATE, an armed vehicle this far above home counts as in the air."""
+HOVER_RADIUS_M = 5.0
+HOVER_ALT_M = 3.0
+"""A loiter item's hover begins within this of its point (ArduCopter WPNAV_RADIUS is 2 m,
+PX4 NAV_ACC_RAD 2-10 m); before, the vehicle is still flying there."""
+_SAME_M = 1.0
+_REBOOT_S = 1.0
+
+
+@dataclass(frozen=True)
+class VehicleSnapshot:
+    """A vehicle's state at one moment, for the view and the summary (safe to pass on)."""
+
+    vehicle: int
+    sysid: int
+    heard: bool
+    mode: str
+    armed: bool
+    landed_state: int
+    seq: int | None
+    item: int | None
+    """k of "item k of N"."""
+    items_total: int
+    items_done: int
+    reached: tuple[int, ...]
+    phase: Phase
+    flown_s: float
+    planned_s: float
+    flew: bool
+    landed_and_disarmed: bool
+    counts: bool
+    """False for a vehicle with an empty mission: it need not fly."""
+    battery_pct: int | None
+    voltage_v: float | None
+    position: Position | None
+    collected: tuple[float, ...]
+    status: tuple[StatusText, ...]
+    last_heard_s: float | None
+    """GCS time the vehicle was last heard."""
+    silent_s: float | None
+    """How long since it was last heard (None: never heard)."""
+    planned_sensors: tuple[int, ...]
+
+    @property
+    def last_text(self) -> str:
+        return self.status[-1].text if self.status else ""
+
+
+class VehicleState:
+    """One vehicle, updated only by ``handle(message, now_s)``; every other member reads.
+
+    ``now_s`` is any monotonic clock in seconds (the monitor's, or a test's): the state never
+    reads a clock itself.
+    """
+
+    def __init__(
+        self, planned: PlannedVehicle, problem: Problem, frame: LocalFrame, sysid: int
+    ) -> None:
+        self.planned = planned
+        self.frame = frame
+        self.sysid = sysid
+        self.autopilot: int | None = None
+        self.custom_mode = 0
+        self.base_mode = 0
+        self.mode = ""
+        self.armed = False
+        self.landed_state = LANDED_UNDEFINED
+        self.position: Position | None = None
+        self.current_seq: int | None = None
+        self.mission_total: int | None = None
+        self.mission_complete = False
+        self.max_seq_in_air: int | None = None
+        self.reached: set[int] = set()
+        self.reached_order: list[int] = []
+        self.battery_pct: int | None = None
+        self.voltage_v: float | None = None
+        self.status: deque[StatusText] = deque(maxlen=STATUS_KEPT)
+        self._chunks: dict[int, list[str]] = {}
+        self.first_heard_s: float | None = None
+        self.last_heard_s: float | None = None
+        self.boot_s: float | None = None
+        self.rebooted = False
+        self.flight_start_s: float | None = None
+        self.flight_end_s: float | None = None
+        self.flight_start_boot_s: float | None = None
+        self.flight_end_boot_s: float | None = None
+        self._start_boot_pending = False
+        self._end_boot_pending = False
+        self.been_in_mission_mode = False
+        self.messages = 0
+        self.tally = DataTally(problem)
+
+    @property
+    def vehicle(self) -> int:
+        return self.planned.vehicle
+
+    # -- updating -------------------------------------------------------------------------
+
+    def handle(self, message: Message, now_s: float) -> None:
+        """Take one message from this vehicle's autopilot (the caller has checked the source)."""
+        kind = message.get_type()
+        if kind == "HEARTBEAT" and not self._is_autopilot_heartbeat(message):
+            return
+        self.messages += 1
+        if self.first_heard_s is None:
+            self.first_heard_s = now_s
+        self.last_heard_s = now_s
+        self._clock(message)
+        before = self.position
+        handler = _HANDLERS.get(kind)
+        if handler is not None:
+            handler(self, message, now_s)
+        self._update_flight(now_s)
+        if self.position is not before and self.position is not None:
+            # The flight's ends on the vehicle's clock are the first position reports at or
+            # after them: the same samples the CSV log holds, so the report times alike.
+            if self._start_boot_pending:
+                self.flight_start_boot_s = self.position.boot_s
+                self._start_boot_pending = False
+            if self._end_boot_pending:
+                self.flight_end_boot_s = self.position.boot_s
+                self._end_boot_pending = False
+
+    @staticmethod
+    def _is_autopilot_heartbeat(message: Message) -> bool:
+        return int(message.type) != MAV_TYPE_GCS and int(message.autopilot) != AUTOPILOT_INVALID
+
+    def _clock(self, message: Message) -> None:
+        boot_ms = getattr(message, "time_boot_ms", None)
+        if not boot_ms:
+            return  # absent, or 0: a sender that does not keep the time
+        boot_s = float(boot_ms) / 1000.0
+        if self.boot_s is not None and boot_s < self.boot_s - _REBOOT_S:
+            self.rebooted = True
+        self.boot_s = boot_s
+
+    def _heartbeat(self, message: Message, now_s: float) -> None:
+        self.autopilot = int(message.autopilot)
+        self.base_mode = int(message.base_mode)
+        self.custom_mode = int(message.custom_mode)
+        self.mode = mode_name(self.autopilot, self.custom_mode)
+        self.armed = bool(self.base_mode & MODE_FLAG_SAFETY_ARMED)
+        if self.in_mission_mode:
+            self.been_in_mission_mode = True
+
+    def _position(self, message: Message, now_s: float) -> None:
+        lat_e7, lon_e7 = int(message.lat), int(message.lon)
+        if lat_e7 == 0 and lon_e7 == 0:
+            return  # no position fix yet
+        lat, lon = lat_e7 / 1e7, lon_e7 / 1e7
+        alt_rel_m = int(message.relative_alt) / 1000.0
+        east, north, _ = self.frame.to_local(lat, lon)
+        speed = math.hypot(int(message.vx), int(message.vy)) / 100.0
+        boot = int(message.time_boot_ms) / 1000.0 if message.time_boot_ms else None
+        self.position = Position(
+            lat,
+            lon,
+            alt_rel_m,
+            float(east),
+            float(north),
+            alt_rel_m,
+            speed,
+            -int(message.vz) / 100.0,
+            boot,
+            lat_e7,
+            lon_e7,
+        )
+        self.tally.add((float(east), float(north), alt_rel_m), boot, now_s)
+
+    def _mission_current(self, message: Message, now_s: float) -> None:
+        seq = int(message.seq)
+        self.current_seq = seq
+        total = int(getattr(message, "total", 0) or 0)
+        if 0 < total < _UINT16_MAX:
+            self.mission_total = total
+        if int(getattr(message, "mission_state", 0) or 0) == MISSION_STATE_COMPLETE:
+            self.mission_complete = True
+        # Only progress made in the air counts: on the ground the current item can be a
+        # leftover of an earlier flight, and PX4 resets it to the start after landing.
+        if self.in_air and (self.max_seq_in_air is None or seq > self.max_seq_in_air):
+            self.max_seq_in_air = seq
+
+    def _item_reached(self, message: Message, now_s: float) -> None:
+        seq = int(message.seq)
+        # PX4 repeats each MISSION_ITEM_REACHED about once a second for ten seconds.
+        if seq not in self.reached:
+            self.reached.add(seq)
+            self.reached_order.append(seq)
+
+    def _statustext(self, message: Message, now_s: float) -> None:
+        text = message.text
+        if isinstance(text, bytes | bytearray):
+            text = bytes(text).split(b"\0", 1)[0].decode("utf-8", "replace")
+        chunk_id = int(getattr(message, "id", 0) or 0)
+        if chunk_id == 0:
+            self.status.append(StatusText(now_s, int(message.severity), str(text)))
+            return
+        # A long text comes in 50-character chunks sharing an id; a shorter chunk ends it.
+        parts = self._chunks.setdefault(chunk_id, [])
+        parts.append(str(text))
+        if len(text) < 50 or len(parts) >= 8:
+            del self._chunks[chunk_id]
+            self.status.append(StatusText(now_s, int(message.severity), "".join(parts)))
+
+    def _sys_status(self, message: Message, now_s: float) -> None:
+        remaining = int(message.battery_remaining)
+        if remaining >= 0:
+            self.battery_pct = remaining
+        mv = int(message.voltage_battery)
+        if 0 < mv < _UINT16_MAX:
+            self.voltage_v = mv / 1000.0
+
+    def _battery_status(self, message: Message, now_s: float) -> None:
+        if int(message.id) != 0:
+            return  # the first battery is the one SYS_STATUS also reports
+        remaining = int(message.battery_remaining)
+        if remaining >= 0:
+            self.battery_pct = remaining
+        cells = [int(v) for v in message.voltages if 0 < int(v) < _UINT16_MAX]
+        if cells:
+            self.voltage_v = sum(cells) / 1000.0
+
+    def _extended_sys_state(self, message: Message, now_s: float) -> None:
+        self.landed_state = int(message.landed_state)
+
+    def _update_flight(self, now_s: float) -> None:
+        air = self.in_air
+        if self.flight_start_s is None:
+            if self.armed and air:
+                self.flight_start_s = now_s
+                self._start_boot_pending = True
+            return
+        if not self.armed and not air:
+            if self.flight_end_s is None:
+                self.flight_end_s = now_s
+                self._end_boot_pending = True
+        elif air and self.flight_end_s is not None:
+            # Off again after landing: the flight goes on, counted from the first take-off.
+            self.flight_end_s = None
+            self.flight_end_boot_s = None
+            self._end_boot_pending = False
+
+    # -- reading --------------------------------------------------------------------------
+
+    @property
+    def heard(self) -> bool:
+        return self.first_heard_s is not None
+
+    @property
+    def in_mission_mode(self) -> bool:
+        if self.autopilot in (AUTOPILOT_ARDUPILOT, AUTOPILOT_PX4):
+            return self.mode in _MISSION_MODES
+        return True  # an autopilot whose modes we do not know: trust the mission items
+
+    @property
+    def in_air(self) -> bool:
+        if self.landed_state != LANDED_UNDEFINED:
+            return self.landed_state in (LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING)
+        if self.position is not None:
+            return self.armed and self.position.up_m > AIRBORNE_ALT_M
+        return self.armed
+
+    @property
+    def flew(self) -> bool:
+        return self.flight_start_s is not None
+
+    @property
+    def landed_and_disarmed(self) -> bool:
+        """Down and disarmed after having flown (before take-off this is False)."""
+        return self.flight_end_s is not None
+
+    def flown_s(self, now_s: float) -> float:
+        """Time from the first armed moment in the air to landed and disarmed (or to now).
+
+        On the vehicle's clock when it gives one at both ends (the time_boot_ms of the first
+        position report at or after each), so a simulation run faster than real time is timed
+        as its vehicles fly; otherwise on the ground station's clock.
+        """
+        if self.flight_start_s is None:
+            return 0.0
+        start_boot = self.flight_start_boot_s
+        end_boot = self.flight_end_boot_s if self.flight_end_boot_s is not None else self.boot_s
+        if start_boot is not None and end_boot is not None and end_boot >= start_boot:
+            return end_boot - start_boot
+        end = self.flight_end_s if self.flight_end_s is not None else now_s
+        return max(0.0, end - self.flight_start_s)
+
+    @property
+    def done_seqs(self) -> set[int]:
+        """Flight items done: reported reached, or passed (PX4 can merge or miss a report)."""
+        flight = [item.seq for item in self.planned.flight_items]
+        done = self.reached & set(flight)
+        top = self.max_seq_in_air
+        if top is not None:
+            done |= {s for s in flight if s < top}
+            if flight and top == flight[-1] and (self.landed_and_disarmed or self.mission_complete):
+                done.add(top)  # the last item (the landing) ends on the ground
+        return done
+
+    @property
+    def item_number(self) -> int | None:
+        if self.landed_and_disarmed and self.planned.flight_items:
+            top = self.max_seq_in_air
+            if top is not None and top == self.planned.flight_items[-1].seq:
+                return len(self.planned.flight_items)
+        return self.planned.item_number(self.current_seq)
+
+    @property
+    def phase(self) -> Phase:
+        if not self.heard:
+            return Phase.UNKNOWN
+        if not self.in_air:
+            return Phase.ON_GROUND
+        mode = self.mode
+        if mode in _RETURN_MODES:
+            return Phase.LAND if self.landed_state == LANDED_LANDING else Phase.RETURN
+        if mode in _LAND_MODES:
+            return Phase.LAND
+        if mode in _TAKEOFF_MODES or (mode in _GUIDED_MODES and not self.been_in_mission_mode):
+            return Phase.TAKEOFF
+        if not self.in_mission_mode:
+            return Phase.OFF_MISSION
+        return self._mission_phase()
+
+    def _mission_phase(self) -> Phase:
+        by_landed = {LANDED_TAKEOFF: Phase.TAKEOFF, LANDED_LANDING: Phase.LAND}
+        if self.current_seq is None:
+            return by_landed.get(self.landed_state, Phase.OFF_MISSION)
+        item = self.planned.nav_from(self.current_seq)
+        if item is None:
+            return by_landed.get(self.landed_state, Phase.OFF_MISSION)
+        command = item.command
+        if command == MavCmd.NAV_TAKEOFF:
+            return Phase.TAKEOFF
+        if command == MavCmd.NAV_RETURN_TO_LAUNCH:
+            return Phase.RETURN
+        target = self.planned.targets[item.seq]
+        before = self.planned.previous_target(item.seq)
+        here = self.position
+        near = here is not None and (
+            math.hypot(here.east_m - target[0], here.north_m - target[1]) <= HOVER_RADIUS_M
+        )
+        at_home = math.hypot(target[0], target[1]) <= _SAME_M
+        if command == MavCmd.NAV_LAND:
+            if here is None or near:
+                return Phase.LAND
+            return Phase.RETURN if at_home else Phase.TRANSIT
+        if command == MavCmd.NAV_LOITER_TIME and (
+            here is None or (near and abs(here.up_m - target[2]) <= HOVER_ALT_M)
+        ):
+            return Phase.HOVER
+        if math.hypot(target[0] - before[0], target[1] - before[1]) <= _SAME_M:
+            if target[2] < before[2] - _SAME_M:
+                return Phase.DIVE
+            if target[2] > before[2] + _SAME_M:
+                return Phase.CLIMB
+            return Phase.HOVER
+        return Phase.RETURN if at_home else Phase.TRANSIT
+
+    def snapshot(self, now_s: float) -> VehicleSnapshot:
+        return VehicleSnapshot(
+            vehicle=self.vehicle,
+            sysid=self.sysid,
+            heard=self.heard,
+            mode=self.mode,
+            armed=self.armed,
+            landed_state=self.landed_state,
+            seq=self.current_seq,
+            item=self.item_number,
+            items_total=len(self.planned.flight_items),
+            items_done=len(self.done_seqs),
+            reached=tuple(self.reached_order),
+            phase=self.phase,
+            flown_s=self.flown_s(now_s),
+            planned_s=self.planned.planned_time_s,
+            flew=self.flew,
+            landed_and_disarmed=self.landed_and_disarmed,
+            counts=not self.planned.empty,
+            battery_pct=self.battery_pct,
+            voltage_v=self.voltage_v,
+            position=self.position,
+            collected=tuple(float(x) for x in self.tally.collected),
+            status=tuple(self.status),
+            last_heard_s=self.last_heard_s,
+            silent_s=None if self.last_heard_s is None else max(0.0, now_s - self.last_heard_s),
+            planned_sensors=self.planned.sensors,
+        )
+
+
+_HANDLERS = {
+    "HEARTBEAT": VehicleState._heartbeat,
+    "GLOBAL_POSITION_INT": VehicleState._position,
+    "MISSION_CURRENT": VehicleState._mission_current,
+    "MISSION_ITEM_REACHED": VehicleState._item_reached,
+    "STATUSTEXT": VehicleState._statustext,
+    "SYS_STATUS": VehicleState._sys_status,
+    "BATTERY_STATUS": VehicleState._battery_status,
+    "EXTENDED_SYS_STATE": VehicleState._extended_sys_state,
+}
+HANDLED_TYPES = frozenset(_HANDLERS)
