@@ -24,8 +24,10 @@ class ProgressBoard:
     def _bar(self, vehicle: int) -> str:
         done, total = self._state[vehicle]
         width = 30
-        filled = width if total == 0 and vehicle in self._done else (
-            width * done // total if total else 0
+        filled = (
+            width
+            if total == 0 and vehicle in self._done
+            else (width * done // total if total else 0)
         )
         return f"vehicle {vehicle:>2} {self.label} [{'#' * filled}{'.' * (width - filled)}] " + (
             f"{done}/{total} items"

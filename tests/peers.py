@@ -55,8 +55,15 @@ def offline_mission_raw(autopilot: int = MAV_AUTOPILOT_GENERIC) -> Iterator[Miss
 def _from_mavsdk(items: list) -> list[PeerItem]:  # type: ignore[type-arg]
     return [
         PeerItem(
-            i.seq, i.frame, i.command, i.current, i.autocontinue,
-            (i.param1, i.param2, i.param3, i.param4), i.x, i.y, i.z,
+            i.seq,
+            i.frame,
+            i.command,
+            i.current,
+            i.autocontinue,
+            (i.param1, i.param2, i.param3, i.param4),
+            i.x,
+            i.y,
+            i.z,
         )
         for i in items
     ]
@@ -81,8 +88,15 @@ def pymavlink_waypoints(path: Path) -> list[PeerItem]:
         w = loader.wp(k)
         out.append(
             PeerItem(
-                w.seq, w.frame, w.command, w.current, w.autocontinue,
-                (w.param1, w.param2, w.param3, w.param4), round(w.x * 1e7), round(w.y * 1e7), w.z,
+                w.seq,
+                w.frame,
+                w.command,
+                w.current,
+                w.autocontinue,
+                (w.param1, w.param2, w.param3, w.param4),
+                round(w.x * 1e7),
+                round(w.y * 1e7),
+                w.z,
             )
         )
     return out

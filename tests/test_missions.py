@@ -145,7 +145,9 @@ def test_real_parsers_read_our_waypoints_as_written(heavy: Scenario, tmp_path, f
             for k, (got, want) in enumerate(zip(peer, ours, strict=True)):
                 assert got.seq == k
                 assert (got.frame, got.command, got.autocontinue) == (
-                    want.frame, want.command, want.autocontinue,
+                    want.frame,
+                    want.command,
+                    want.autocontinue,
                 )
                 assert (got.x, got.y) == (want.x, want.y)
                 assert got.z == pytest.approx(want.z, abs=1e-4)
@@ -162,8 +164,9 @@ def test_mavsdk_for_an_ardupilot_target_adds_its_second_home(small: Scenario, tm
     write_waypoints(path, mission)
     peer = mavsdk_waypoints(path, MAV_AUTOPILOT_ARDUPILOTMEGA)
     assert len(peer) == len(mission.items) + 1
-    assert (peer[0].x, peer[0].y) == (peer[1].x, peer[1].y) == (mission.items[0].x,
-                                                                  mission.items[0].y)
+    assert (
+        (peer[0].x, peer[0].y) == (peer[1].x, peer[1].y) == (mission.items[0].x, mission.items[0].y)
+    )
 
 
 @pytest.mark.parametrize("firmware", list(Firmware))
@@ -177,7 +180,10 @@ def test_mavsdk_reads_our_plan_files_as_written(heavy: Scenario, tmp_path, firmw
         assert len(peer) == len(ours)
         for got, want in zip(peer, ours, strict=True):
             assert (got.frame, got.command, got.x, got.y) == (
-                want.frame, want.command, want.x, want.y,
+                want.frame,
+                want.command,
+                want.x,
+                want.y,
             )
             assert got.z == pytest.approx(want.z, abs=1e-4)
             assert got.params[0] == pytest.approx(want.param1, abs=1e-6)
