@@ -84,8 +84,8 @@ def test_a_scenario_may_override_the_autopilot_defaults(tmp_path: Path) -> None:
     params = params_for("ardupilot", dict(scenario.autopilot))
     assert params.horizontal_accel_m_s2 == 1.0 and params.vertical_accel_m_s2 == 1.0
     path.write_text(head + "[autopilot]\nland_speed = 0.3\n\n[[sensors]]" + tail)
-    with pytest.raises(ScenarioError, match="autopilot.land_speed"):
+    with pytest.raises(ScenarioError, match=r"autopilot\.land_speed"):
         load_scenario(path)
     path.write_text(head + "[autopilot]\nland_speed_m_s = -1.0\n\n[[sensors]]" + tail)
-    with pytest.raises(ScenarioError, match="autopilot.land_speed_m_s"):
+    with pytest.raises(ScenarioError, match=r"autopilot\.land_speed_m_s"):
         load_scenario(path)

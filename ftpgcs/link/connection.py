@@ -118,13 +118,14 @@ class Connection:
 
     def __init__(
         self,
-        url: LinkUrl,
+        url: LinkUrl | str,
         *,
         tlog: Path | None = None,
         heartbeat_hz: float = 1.0,
         connect_timeout_s: float = 10.0,
     ) -> None:
         mavutil = _mavutil()
+        url = LinkUrl.parse(url) if isinstance(url, str) else url
         self.url = url
         try:
             kwargs: dict[str, Any] = {

@@ -8,12 +8,15 @@ Upload (MAVLink mission protocol; timeouts and retries as QGroundControl uses th
 
 - No request within FIRST_REPLY_S of MISSION_COUNT: send the count again, at most RETRIES
   times, then fail ("no answer").
-- The vehicle drives the transfer: a request for an item already sent is normal on a lossy
-  link (the item or the next request was lost) and is answered again. Silence for
-  ITEM_REPLY_S after an item: send that item again, at most RETRIES times in a row.
+- The vehicle drives the item phase: a request for an item already sent is normal on a lossy
+  link (the item or the next request was lost) and is answered again. We never send an item
+  it did not ask for: ArduPilot re-requests after about 1 s, MAVSDK after 0.5 s, but MAVSDK
+  restarts that timer on every item it gets, and ArduPilot answers ERROR to an item that
+  arrives after it has finished. Silence for (RETRIES + 1) * FIRST_REPLY_S fails.
 - A MISSION_ACK other than ACCEPTED ends the upload with its code by name, except
-  INVALID_SEQUENCE while items are still wanted: ArduPilot sends it for a duplicated item
-  and carries on waiting for the one it asked for.
+  INVALID_SEQUENCE, which ArduPilot sends for a duplicated item while it carries on waiting
+  for the one it asked for, and any refusal after the last item went out: it may answer a
+  late duplicate, so it is kept and the download decides.
 - NO_SPACE for the count itself, right after an autopilot boots, is retried once after
   NO_SPACE_RETRY_S (seen on ArduPilot SITL; the same upload a second later succeeds).
 - The final ACK can be lost: once every item was asked for and sent, silence ends the upload
@@ -107,6 +110,8 @@ class UploadResult:
     """False when every item went out but no final MISSION_ACK came (the download decides)."""
     item_sends: int
     """MISSION_ITEM_INTs sent, resends included: the link's loss shows here."""
+    late_nak: str | None = None
+    """A refusal heard after the last item, which may answer a stray duplicate."""
 
 
 def _item_message(sysid: int, item: MissionItem) -> Message:
@@ -149,27 +154,34 @@ def upload(
         link.send(count)
         asked: set[int] = set()
         last_sent: int | None = None
+        late_nak: str | None = None
         silent = 0
         while True:
-            reply = wait.next(FIRST_REPLY_S if last_sent is None else ITEM_REPLY_S)
+            reply = wait.next(FIRST_REPLY_S)
             if reply is None:
                 silent += 1
-                if silent > RETRIES:
-                    if last_sent is not None and len(asked) == n:
-                        return UploadResult(False, sends)
-                    step = (
-                        "no answer to MISSION_COUNT"
-                        if last_sent is None
-                        else (f"no request after item {last_sent}")
-                    )
-                    raise MissionTransferError(
-                        sysid, "upload", f"{step} ({RETRIES} retries); is the vehicle there?"
-                    )
                 if last_sent is None:
+                    if silent > RETRIES:
+                        raise MissionTransferError(
+                            sysid,
+                            "upload",
+                            f"no answer to MISSION_COUNT ({RETRIES} retries); is the vehicle "
+                            "there?",
+                        )
                     link.send(count)
-                else:
-                    link.send(_item_message(sysid, items[last_sent]))
-                    sends += 1
+                    continue
+                # The vehicle drives the item phase and asks again for what it lacks; an
+                # unasked resend would only confuse it (MAVSDK restarts its re-request timer
+                # on every item, ArduPilot answers ERROR once it has finished).
+                if silent > RETRIES:
+                    if len(asked) == n:
+                        return UploadResult(False, sends, late_nak)
+                    raise MissionTransferError(
+                        sysid,
+                        "upload",
+                        f"no request after item {last_sent} for "
+                        f"{(RETRIES + 1) * FIRST_REPLY_S:g} s; the vehicle stopped asking",
+                    )
                 continue
             kind = reply.get_type()
             if kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
@@ -185,26 +197,34 @@ def upload(
                 silent = 0
                 if progress is not None:
                     progress(len(asked), n)
-            elif kind == "MISSION_ACK":
-                code = int(reply.type)
-                if code == mavlink.MAV_MISSION_ACCEPTED:
-                    if len(asked) == n:
-                        return UploadResult(True, sends)
-                    if n == 0:
-                        return UploadResult(True, sends)
-                    continue  # an ACK of an earlier upload, delayed: not ours
-                if code == mavlink.MAV_MISSION_INVALID_SEQUENCE and len(asked) < n:
-                    continue  # a duplicate item reached it; it still waits for its request
-                if code == mavlink.MAV_MISSION_NO_SPACE and not asked and not no_space_retried:
-                    no_space_retried = True
-                    _sleep(clock, link, NO_SPACE_RETRY_S)
-                    break
-                raise MissionTransferError(
-                    sysid,
-                    "upload",
-                    f"vehicle answered MISSION_ACK {ack_name(code)}",
-                    ack=ack_name(code),
-                )
+                continue
+            if kind != "MISSION_ACK":
+                continue
+            code = int(reply.type)
+            if code == mavlink.MAV_MISSION_ACCEPTED:
+                if len(asked) == n:
+                    return UploadResult(True, sends)
+                continue  # an ACK of an earlier transfer, delayed: not ours
+            if code == mavlink.MAV_MISSION_INVALID_SEQUENCE:
+                # A duplicated item reached it; it keeps waiting for its request. After the
+                # last item it may also be the vehicle's last word: kept for the verdict.
+                if len(asked) == n:
+                    late_nak = ack_name(code)
+                continue
+            if code == mavlink.MAV_MISSION_NO_SPACE and not asked and not no_space_retried:
+                no_space_retried = True
+                _sleep(clock, link, NO_SPACE_RETRY_S)
+                break
+            if len(asked) == n:
+                # Every item went out: this may answer a duplicate that arrived after the
+                # vehicle finished (ArduPilot answers those with ERROR). The download decides.
+                return UploadResult(False, sends, ack_name(code))
+            raise MissionTransferError(
+                sysid,
+                "upload",
+                f"vehicle answered MISSION_ACK {ack_name(code)}",
+                ack=ack_name(code),
+            )
 
 
 def _sleep(clock: Clock, link: Link, seconds: float) -> None:
@@ -247,6 +267,8 @@ def download(link: Link, clock: Clock | None = None) -> list[MissionItem]:
 def _expect(
     wait: _Waiter, timeout_s: float, kinds: str | tuple[str, ...], seq: int | None
 ) -> Message | None:
+    """The awaited reply, None on silence; a refusal (e.g. DENIED while another GCS is
+    uploading) ends the download with its name at once rather than after every retry."""
     kinds = (kinds,) if isinstance(kinds, str) else kinds
     deadline = wait.clock.now() + timeout_s
     while (left := deadline - wait.clock.now()) > 0:
@@ -255,6 +277,14 @@ def _expect(
             return None
         if reply.get_type() in kinds and (seq is None or int(reply.seq) == seq):
             return reply
+        if reply.get_type() == "MISSION_ACK" and int(reply.type) not in (
+            mavlink.MAV_MISSION_ACCEPTED,
+            mavlink.MAV_MISSION_INVALID_SEQUENCE,
+        ):
+            name = ack_name(int(reply.type))
+            raise MissionTransferError(
+                wait.link.sysid, "download", f"vehicle answered MISSION_ACK {name}", ack=name
+            )
     return None
 
 
@@ -302,9 +332,8 @@ def differences(
             out.append(f"{where}: command {a.command} read back as {b.command}")
             continue
         if a.command in POSITIONAL:
-            for group in (_ABSOLUTE, _RELATIVE):
-                if (a.frame in group) != (b.frame in group):
-                    out.append(f"{where}: frame {a.frame} read back as {b.frame}")
+            if any((a.frame in group) != (b.frame in group) for group in (_ABSOLUTE, _RELATIVE)):
+                out.append(f"{where}: frame {a.frame} read back as {b.frame}")
             if (a.x, a.y) != (b.x, b.y):
                 out.append(f"{where}: position {a.x},{a.y} read back as {b.x},{b.y}")
             if abs(a.z - b.z) > 1e-3:
@@ -331,6 +360,17 @@ class TransferResult:
     acknowledged: bool
     item_sends: int
     seconds: float
+    attempts: int = 1
+
+
+TRANSFER_ATTEMPTS = 3
+"""Whole transfers tried before giving up, when the vehicle abandons one (MAVSDK stops asking
+after 5 lost answers, a duplicated COUNT can restart it) or the read-back differs (ArduPilot
+uploads are not atomic). A refusal or a vehicle that never answers is not tried again."""
+
+
+def _worth_retrying(error: MissionTransferError) -> bool:
+    return error.ack is None and "no answer to MISSION_COUNT" not in error.reason
 
 
 def put_mission(
@@ -343,9 +383,50 @@ def put_mission(
     """Upload, download back and compare: the mission is on the vehicle exactly, or this raises."""
     clock = clock or MonotonicClock()
     start = clock.now()
+    for attempt in range(1, TRANSFER_ATTEMPTS + 1):
+        try:
+            result = _transfer(link, items, firmware, clock, progress)
+        except MissionTransferError as error:
+            if attempt == TRANSFER_ATTEMPTS or not _worth_retrying(error):
+                if attempt > 1:
+                    error = MissionTransferError(
+                        error.sysid,
+                        error.step,
+                        f"{error.reason} (after {attempt} attempts)",
+                        ack=error.ack,
+                    )
+                raise error from None
+            continue
+        return TransferResult(
+            result.sysid,
+            result.items,
+            result.acknowledged,
+            result.item_sends,
+            clock.now() - start,
+            attempt,
+        )
+    raise AssertionError("unreachable")
+
+
+def _transfer(
+    link: Link,
+    items: Sequence[MissionItem],
+    firmware: Firmware,
+    clock: Clock,
+    progress: Progress | None,
+) -> TransferResult:
+    start = clock.now()
     sent = upload(link, items, clock, progress)
     read = download(link, clock)
     problems = differences(items, read, firmware)
+    if problems and sent.late_nak is not None:
+        # The refusal was real: report it, as the upload's failure, with what was read back.
+        raise MissionTransferError(
+            link.sysid,
+            "upload",
+            f"vehicle answered MISSION_ACK {sent.late_nak} (read back: {problems[0]})",
+            ack=sent.late_nak,
+        )
     if problems:
         shown = "; ".join(problems[:3]) + (
             f"; and {len(problems) - 3} more" if len(problems) > 3 else ""

@@ -1,0 +1,1 @@
+"""Simulated vehicles and link faults, for testing the ground station without hardware."""
