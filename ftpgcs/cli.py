@@ -220,6 +220,18 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
     return run_monitor(args)
 
 
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from ftpgcs.demo import run_demo
+
+    return run_demo(args)
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from ftpgcs.sim.fleet import run_sim
+
+    return run_sim(args)
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from ftpgcs.telemetry.report import run_report
 
@@ -326,6 +338,23 @@ def build_parser() -> argparse.ArgumentParser:
     mon.add_argument("--log", help="log directory (default: PLAN/flight-YYYYMMDD-HHMMSS)")
     mon.add_argument("--timeout", type=float, help="seconds (default: 2 x longest + 300)")
     mon.set_defaults(func=_cmd_monitor)
+
+    demo = sub.add_parser(
+        "demo", help="the whole job with a simulated fleet: plan, upload, fly, watch, report"
+    )
+    demo.add_argument("scenario", nargs="?", help="scenario (default: missions/fig7-n30-m5.toml)")
+    demo.add_argument("--out", help="output directory (default: ftpgcs-demo-TIME)")
+    demo.add_argument("--speedup", type=float, default=20.0, help="simulated time factor (20)")
+    demo.add_argument("--firmware", default="ardupilot", choices=["ardupilot", "px4"])
+    demo.add_argument("--algorithm", default="ftpm", choices=sorted(ALGORITHMS))
+    demo.add_argument("--timeout", type=float, help="give up after S seconds of flight")
+    demo.set_defaults(func=_cmd_demo)
+
+    from ftpgcs.sim.fleet import add_sim_arguments
+
+    sim = sub.add_parser("sim", help="simulated copters on loopback, one MAVLink autopilot each")
+    add_sim_arguments(sim)
+    sim.set_defaults(func=_cmd_sim)
 
     rep = sub.add_parser("report", help="planned against flown, from a monitor's log dir")
     rep.add_argument("logdir", help="the directory ftpgcs monitor (or plan --watch) logged to")

@@ -1,0 +1,106 @@
+"""`ftpgcs demo`: the whole job on one machine, with no drone: plan, files, a simulated fleet
+on free loopback ports, upload and verify, start, the live view at a speed-up, the report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from ftpgcs.console import ProgressBoard
+from ftpgcs.errors import FtpgcsError, InputError
+from ftpgcs.formats.atomic import write_bytes, write_text
+from ftpgcs.formats.bundle import write_outputs
+from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
+from ftpgcs.mission import Firmware, build_missions
+from ftpgcs.planning.flight_time import params_for
+from ftpgcs.planning.solve import plan
+from ftpgcs.scenario import load_scenario
+
+EXAMPLE = "fig7-n30-m5.toml"
+
+
+def bundled_example() -> Path:
+    """The example scenario in the repository's missions/ folder."""
+    path = Path(__file__).resolve().parent.parent / "missions" / EXAMPLE
+    if not path.is_file():
+        raise InputError(
+            f"the bundled example {EXAMPLE} is not beside this installation; "
+            "give a scenario: ftpgcs demo SCENARIO"
+        )
+    return path
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    from ftpgcs.sim.fleet import SimFleet
+    from ftpgcs.telemetry.listener import default_timeout_s, format_summary, open_monitor
+    from ftpgcs.telemetry.report import (
+        flight_report,
+        format_report,
+        read_log,
+        render_report_png,
+        report_json,
+    )
+
+    scenario_path = Path(args.scenario) if args.scenario else bundled_example()
+    scenario = load_scenario(scenario_path)
+    firmware = Firmware(args.firmware)
+    out = Path(args.out) if args.out else Path(f"ftpgcs-demo-{time.strftime('%Y%m%d-%H%M%S')}")
+    if out.exists() and any(out.iterdir()):
+        raise InputError(f"--out {out}: exists and is not empty")
+    problem = scenario.problem
+    m = problem.fleet.vehicles
+
+    print(f"1. planning {scenario.name}: {problem.n} sensors, {m} copters ({firmware})")
+    flight_plan = plan(problem, args.algorithm)
+    autopilot = params_for(firmware, dict(scenario.autopilot))
+    missions = build_missions(flight_plan, problem, scenario.frame, firmware, autopilot)
+    plan_dir = out / "plan"
+    written = write_outputs(plan_dir, scenario, flight_plan, missions)
+    print(
+        f"   longest mission {flight_plan.max_time_s:.0f} s in the paper's model, expected "
+        f"{max(missions.expected_time_s):.0f} s as flown; lower bound "
+        f"{flight_plan.lower_bound_s:.0f} s; {len(written)} files in {plan_dir}/"
+    )
+
+    home = (scenario.base.lat_deg, scenario.base.lon_deg, scenario.base.alt_amsl_m)
+    print(f"2. starting {m} simulated copters on loopback at {args.speedup:g}x speed")
+    with SimFleet(m, home, firmware=firmware, speedup=args.speedup, free_ports=True) as sim:
+        targets = fleet_targets(sim.gcs_urls, m)
+        log_dir = out / "flight"
+        with FleetLinks(targets) as links:
+            monitor = open_monitor(plan_dir, targets, links, log_dir)
+            print("3. uploading, verifying by download, starting")
+            board = ProgressBoard([t.vehicle for t in targets])
+            outcomes = upload_fleet(
+                targets,
+                list(missions.missions),
+                firmware,
+                links=links,
+                start=True,
+                takeoff_alt_m=problem.fleet.cruise_alt_m,
+                progress=board.update,
+            )
+            failed = [o for o in outcomes if not o.ok]
+            if failed:
+                monitor.finish()
+                for o in failed:
+                    print(f"   vehicle {o.vehicle}: FAILED: {o.error}")
+                raise FtpgcsError(f"{len(failed)} of {m} vehicles could not start")
+            print("4. flying (the live view follows; Ctrl-C ends it, logs kept)")
+            summary = monitor.run(args.timeout or default_timeout_s(monitor.plan), view=True)
+    print(format_summary(summary))
+
+    print("5. report")
+    log = read_log(log_dir)
+    report = flight_report(log)
+    write_text(log_dir / "report.json", json.dumps(report_json(report), indent=1) + "\n")
+    write_bytes(log_dir / "report.png", render_report_png(log, report))
+    print(format_report(report))
+    print(
+        f"\noutputs: the plan and missions in {plan_dir}/ (plan.png, vehicle-K.waypoints, "
+        f"vehicle-K.plan, plan.geojson), the flight logs and report in {log_dir}/ "
+        "(report.png, telemetry.tlog)"
+    )
+    return summary.exit_code
