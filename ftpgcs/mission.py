@@ -285,12 +285,22 @@ def build_missions(
     ``autopilot`` (default: the firmware's published defaults) gives the expected times.
     """
     fleet = problem.fleet
+    params = autopilot or params_for(firmware)
+    # Hovers are sized for the fastest vertical speed the firmware will really fly: PX4
+    # climbs at its own MPC_Z_V_AUTO_UP whatever the plan says, and a faster climb gathers
+    # less on the way. Slower flight (acceleration, braking) only ever gathers more.
+    fastest_vertical_m_s = max(
+        v
+        for v in (fleet.vertical_speed_m_s, params.climb_speed_m_s, params.descent_speed_m_s)
+        if v is not None
+    )
+    sizing = problem.with_speeds(fleet.horizontal_speed_m_s, fastest_vertical_m_s)
     drafts = []
     for k, vehicle in enumerate(plan.vehicles, start=1):
         items = _items_for(vehicle, frame, fleet, firmware)
         drafts.append(_mission(k, firmware, frame, items, fleet))
     flights = [mission_legs(m, frame, problem) for m in drafts]
-    fitted = fit_hovers(problem, [f.legs for f in flights], hover_rounding(firmware))
+    fitted = fit_hovers(sizing, [f.legs for f in flights], hover_rounding(firmware))
     missions = []
     for k, (draft, flight) in enumerate(zip(drafts, flights, strict=True)):
         new_p1 = {
@@ -318,11 +328,15 @@ def build_missions(
             items.append(item)
         missions.append(_mission(k + 1, firmware, frame, items, fleet))
     final = [mission_legs(m, frame, problem).legs for m in missions]
+    if evaluate(sizing, final).short:
+        raise PlanningError(
+            f"the {firmware} missions as written miss data (sized for the "
+            f"firmware's {fastest_vertical_m_s:g} m/s vertical speed)"
+        )
     result = evaluate(problem, final)
     if result.short:
         ids = ", ".join(problem.sensors[i].id for i in result.short)
         raise PlanningError(f"the {firmware} missions as written miss data of: {ids}")
-    params = autopilot or params_for(firmware)
     expected = tuple(
         expected_time_s(legs, params, fleet.horizontal_speed_m_s, fleet.vertical_speed_m_s)
         for legs in final

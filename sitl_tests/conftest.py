@@ -60,19 +60,21 @@ def _vehicles() -> int:
     return int(tomllib.loads(SCENARIO.read_text())["fleet"]["vehicles"])
 
 
-@pytest.fixture
-def simulated_fleet() -> Iterator[Fleet]:
-    """`ftpgcs sim`, run as a user would, one copter per vehicle of the scenario."""
+@pytest.fixture(params=["ardupilot", "px4"])
+def simulated_fleet(request: pytest.FixtureRequest) -> Iterator[Fleet]:
+    """`ftpgcs sim`, run as a user would, one copter per vehicle of the scenario, flying like
+    ArduCopter or like PX4 (its take-off, landing and vertical speeds, no home item)."""
+    firmware = str(request.param)
     m = _vehicles()
     ports = [free_udp_port() for _ in range(m)]
     speedup = 20.0
-    args = [sys.executable, "-m", "ftpgcs", "sim", "--vehicles", str(m), "--home", HOME,
-            "--speedup", str(speedup)]
+    # --home=... : a negative latitude would read as an option otherwise.
+    args = [sys.executable, "-m", "ftpgcs", "sim", "--vehicles", str(m), f"--home={HOME}",
+            "--speedup", str(speedup), "--firmware", firmware]
     for port in ports:
         args += ["--listen", f"udpin:127.0.0.1:{port}"]
     process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    fleet = Fleet("sim", "ardupilot", [f"udpout:127.0.0.1:{p}" for p in ports], speedup,
-                  [process])
+    fleet = Fleet("sim", firmware, [f"udpout:127.0.0.1:{p}" for p in ports], speedup, [process])
     try:
         time.sleep(1.0)
         if process.poll() is not None:

@@ -12,6 +12,7 @@ Starting, only ever after a verified upload and only when the user asked for it:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from ftpgcs.errors import CommandError
@@ -59,11 +60,18 @@ def send_command(
     params: tuple[float, ...] = (),
     clock: Clock | None = None,
     accept_unacknowledged: bool = False,
+    done_already: Callable[[Message], bool] | None = None,
 ) -> CommandResult:
-    """COMMAND_LONG to the vehicle's autopilot, until COMMAND_ACK or RETRIES resends."""
+    """COMMAND_LONG to the vehicle's autopilot, until COMMAND_ACK or RETRIES resends.
+
+    ``done_already(message)`` recognises, in the telemetry heard meanwhile, that a command
+    whose ACK was lost did take effect: a resent take-off is refused by a copter that is
+    already climbing, and that refusal is then the first send's success.
+    """
     clock = clock or MonotonicClock()
     p = (*params, *([0.0] * (7 - len(params))))
     sends = 0
+    took_effect = False
     for confirmation in range(RETRIES + 1):
         link.send(
             encoder.command_long_encode(
@@ -76,6 +84,8 @@ def send_command(
             message = link.recv(left)
             if message is None:
                 break
+            if done_already is not None and done_already(message):
+                took_effect = True
             if message.get_type() != "COMMAND_ACK" or int(message.command) != command:
                 continue
             result = int(message.result)
@@ -84,6 +94,8 @@ def send_command(
                 continue
             if result == mavlink.MAV_RESULT_ACCEPTED:
                 return CommandResult(command, result, sends)
+            if sends > 1 and took_effect:
+                return CommandResult(command, mavlink.MAV_RESULT_ACCEPTED, sends)
             raise CommandError(link.sysid, command_name(command), f"refused: {result_name(result)}")
     if accept_unacknowledged:
         return CommandResult(command, -1, sends)
@@ -100,6 +112,18 @@ def _arm(link: Link, clock: Clock) -> None:
             if "refused" not in error.reason or clock.now() > deadline:
                 raise
             _drain(link, clock, ARM_RETRY_S)  # pre-arm checks still failing: try again
+
+
+def _taking_off(message: Message) -> bool:
+    kind = message.get_type()
+    if kind == "GLOBAL_POSITION_INT":
+        return int(message.relative_alt) > 500  # mm: half a metre up
+    if kind == "EXTENDED_SYS_STATE":
+        return int(message.landed_state) in (
+            mavlink.MAV_LANDED_STATE_IN_AIR,
+            mavlink.MAV_LANDED_STATE_TAKEOFF,
+        )
+    return False
 
 
 def _drain(link: Link, clock: Clock, seconds: float) -> list[Message]:
@@ -129,7 +153,13 @@ def start_mission(
     if firmware is Firmware.ARDUPILOT:
         _set_copter_mode(link, "GUIDED", clock)
         _arm(link, clock)
-        send_command(link, mavlink.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, takeoff_alt_m), clock)
+        send_command(
+            link,
+            mavlink.MAV_CMD_NAV_TAKEOFF,
+            (0, 0, 0, 0, 0, 0, takeoff_alt_m),
+            clock,
+            done_already=_taking_off,
+        )
         _set_copter_mode(link, "AUTO", clock)
     else:
         _arm(link, clock)

@@ -6,12 +6,13 @@ own speed profiles, written from the autopilots' documented behaviour.
 
 Flight model, the same for both firmware flavours, with their defaults in ``FlightParams``:
 
-- Every leg is a straight line flown with a time-optimal trapezoidal speed profile that starts and ends at
-  rest: accelerate at ``a``, cruise at ``v``, brake at ``a`` (a triangle when the leg is too
-  short). A real copter stops where its path turns, and every stop of ours is such a corner or
-  the end of a vertical leg. Along a line with horizontal and vertical parts, the speed and
-  acceleration are the largest whose horizontal and vertical components fit the limits.
-  Jerk is not modelled: a 100 m leg at 10 m/s with 2.5 m/s^2 takes 10 + 4 = 14 s.
+- Every leg is a straight line flown with a time-optimal trapezoidal speed profile that
+  starts and ends at rest: accelerate at ``a``, cruise at ``v``, brake at ``a`` (a triangle
+  when the leg is too short). A real copter stops where its path turns, and every stop of
+  ours is such a corner or the end of a vertical leg. Along a line with horizontal and
+  vertical parts, the speed and acceleration are the largest whose horizontal and vertical
+  components fit the limits. Jerk is not modelled: a 100 m leg at 10 m/s with 2.5 m/s^2
+  takes 10 + 4 = 14 s.
 - NAV_TAKEOFF climbs straight up (at the climb speed on ArduCopter, at MPC_TKO_SPEED on PX4);
   PX4 then flies to the item's lat/lon if it is further than the acceptance radius.
 - NAV_WAYPOINT and NAV_LOITER_TIME fly to the point, then hold p1 seconds (ArduCopter keeps p1
