@@ -69,8 +69,19 @@ def simulated_fleet(request: pytest.FixtureRequest) -> Iterator[Fleet]:
     ports = [free_udp_port() for _ in range(m)]
     speedup = 20.0
     # --home=... : a negative latitude would read as an option otherwise.
-    args = [sys.executable, "-m", "ftpgcs", "sim", "--vehicles", str(m), f"--home={HOME}",
-            "--speedup", str(speedup), "--firmware", firmware]
+    args = [
+        sys.executable,
+        "-m",
+        "ftpgcs",
+        "sim",
+        "--vehicles",
+        str(m),
+        f"--home={HOME}",
+        "--speedup",
+        str(speedup),
+        "--firmware",
+        firmware,
+    ]
     for port in ports:
         args += ["--listen", f"udpin:127.0.0.1:{port}"]
     process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
@@ -99,11 +110,26 @@ def ardupilot_fleet() -> Iterator[Fleet]:
     try:
         for k in range(1, m + 1):
             home = HOME + ",0"
-            cmd = [binary, "--model", "quad", "--speedup", str(speedup), "--sysid", str(k),
-                   "--defaults", defaults, "-I", str(k), "--home", home, "--wipe"]
+            cmd = [
+                binary,
+                "--model",
+                "quad",
+                "--speedup",
+                str(speedup),
+                "--sysid",
+                str(k),
+                "--defaults",
+                defaults,
+                "-I",
+                str(k),
+                "--home",
+                home,
+                "--wipe",
+            ]
             fleet.processes.append(
-                subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL)
+                subprocess.Popen(
+                    cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+                )
             )
             fleet.urls.append(f"tcp:127.0.0.1:{5760 + 10 * k}")
         time.sleep(2.0)
@@ -127,12 +153,23 @@ def px4_fleet() -> Iterator[Fleet]:
     work = Path(tempfile.mkdtemp(prefix="ftpgcs-px4-"))
     try:
         for n in range(m):
-            env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIMULATOR="sihsim",
-                       PX4_SIM_SPEED_FACTOR=str(speedup), PX4_HOME_LAT=lat, PX4_HOME_LON=lon,
-                       PX4_HOME_ALT=alt)
+            env = dict(
+                os.environ,
+                PX4_SIM_MODEL="sihsim_quadx",
+                PX4_SIMULATOR="sihsim",
+                PX4_SIM_SPEED_FACTOR=str(speedup),
+                PX4_HOME_LAT=lat,
+                PX4_HOME_LON=lon,
+                PX4_HOME_ALT=alt,
+            )
             fleet.processes.append(
-                subprocess.Popen([binary, "-i", str(n), "-d", str(etc)], cwd=work, env=env,
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                subprocess.Popen(
+                    [binary, "-i", str(n), "-d", str(etc)],
+                    cwd=work,
+                    env=env,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
             )
             fleet.urls.append(f"udpin:127.0.0.1:{14540 + n}")
         time.sleep(8.0)  # ready for take-off 5-8 s after start (field notes)

@@ -36,8 +36,21 @@ def fly_and_check(fleet: Fleet, tmp_path: Path) -> None:
     log = tmp_path / "flight"
     uploads = [part for url in fleet.urls for part in ("--upload", url)]
     run = ftpgcs(
-        "plan", str(SCENARIO), "--out", str(out), "--firmware", fleet.firmware, *uploads,
-        "--start", "--watch", "--log", str(log), "--timeout", "900", "--connect-timeout", "60",
+        "plan",
+        str(SCENARIO),
+        "--out",
+        str(out),
+        "--firmware",
+        fleet.firmware,
+        *uploads,
+        "--start",
+        "--watch",
+        "--log",
+        str(log),
+        "--timeout",
+        "900",
+        "--connect-timeout",
+        "60",
         timeout_s=1200,
     )
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
@@ -53,8 +66,9 @@ def fly_and_check(fleet: Fleet, tmp_path: Path) -> None:
     plan = json.loads((out / "plan.json").read_text())
     scenario = load_scenario(out / "scenario.toml")
     firmware = Firmware(fleet.firmware)
-    for k, (planned, flown) in enumerate(zip(plan["vehicles"], flight["vehicles"], strict=True),
-                                         start=1):
+    for k, (planned, flown) in enumerate(
+        zip(plan["vehicles"], flight["vehicles"], strict=True), start=1
+    ):
         mission = read_waypoints(out / f"vehicle-{k}.waypoints", firmware, k)
         samples = _csv(log / f"vehicle-{k}.csv")
         assert flown["landed"], f"vehicle {k} did not land"
