@@ -57,10 +57,16 @@ def test_missions_as_written_collect_everything_in_plan_time(request, which, fir
     result = fleet_missions.evaluation
     assert result.all_collected and result.violations == ()
     for vehicle, mission_s in zip(fp.vehicles, fleet_missions.mission_time_s, strict=True):
-        # Rounding hovers up (whole seconds on ArduCopter, tenths on PX4) only adds time.
+        # Rounding hovers up (whole seconds on ArduCopter, tenths on PX4) only adds time. On
+        # PX4 the hovers are also sized for its 3 m/s climb (the mission cannot slow it to
+        # the plan's 2 m/s), which gathers less on the way up: the hover makes up for it.
         hovers = sum(1 for leg in vehicle.legs if leg.kind is LegKind.HOVER)
-        slack = hovers * (1.0 if firmware is Firmware.ARDUPILOT else 0.1)
-        assert vehicle.predicted_time_s - 0.05 <= mission_s <= vehicle.predicted_time_s + slack
+        if firmware is Firmware.ARDUPILOT:
+            high = vehicle.predicted_time_s + hovers * 1.0
+        else:
+            climbs = sum(leg.vertical_m for leg in vehicle.legs if leg.kind is LegKind.CLIMB)
+            high = vehicle.predicted_time_s + hovers * 0.1 + climbs / p.fleet.vertical_speed_m_s
+        assert vehicle.predicted_time_s - 0.05 <= mission_s <= high
 
 
 def test_ardupilot_items_follow_the_field_notes(heavy: Scenario) -> None:
