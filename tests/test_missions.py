@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ftpgcs.errors import InputError
-from ftpgcs.formats.qgcplan import read_qgc_plan, write_qgc_plan
+from ftpgcs.formats.qgcplan import qgc_plan_text, read_qgc_plan, write_qgc_plan
 from ftpgcs.formats.waypoints import read_waypoints, waypoints_text, write_waypoints
 from ftpgcs.mission import (
     POSITIONAL,
@@ -263,12 +263,16 @@ def test_lat_lon_round_to_the_nearest_1e7_degree() -> None:
     assert all(abs(deg_e7(v) / 1e7 - v) <= 0.5e-7 + 1e-12 for v in values)
 
 
-def test_waypoints_text_is_golden(small: Scenario) -> None:
+def test_mission_files_are_golden(small: Scenario) -> None:
     p = small.problem
     missions = build_missions(plan(p), p, small.frame, Firmware.ARDUPILOT).missions
     for mission in missions:
-        golden = DATA / "golden" / f"small-vehicle-{mission.vehicle}.waypoints"
-        assert waypoints_text(mission) == golden.read_text(), (
-            f"{golden.name} differs; if the change is intended, regenerate with "
-            "python -m tests.make_golden"
-        )
+        for suffix, text in (
+            ("waypoints", waypoints_text(mission)),
+            ("plan", qgc_plan_text(mission)),
+        ):
+            golden = DATA / "golden" / f"small-vehicle-{mission.vehicle}.{suffix}"
+            assert text == golden.read_text(), (
+                f"{golden.name} differs; if the change is intended, regenerate with "
+                "python -m tests.make_golden"
+            )
