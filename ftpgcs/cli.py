@@ -74,15 +74,6 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     )
 
 
-def _parse_sysids(text: str | None) -> list[int] | None:
-    if text is None:
-        return None
-    try:
-        return [int(part) for part in text.split(",")]
-    except ValueError:
-        raise InputError(f"--sysids {text!r}: expected whole numbers separated by commas") from None
-
-
 def _upload(
     args: argparse.Namespace,
     missions: list[Mission],
@@ -91,9 +82,9 @@ def _upload(
     plan_dir: Path | None = None,
 ) -> int:
     from ftpgcs.console import ProgressBoard
-    from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
+    from ftpgcs.link.fleet import FleetLinks, fleet_targets, parse_sysids, upload_fleet
 
-    targets = fleet_targets(args.upload, len(missions), _parse_sysids(args.sysids))
+    targets = fleet_targets(args.upload, len(missions), parse_sysids(args.sysids))
     board = ProgressBoard([t.vehicle for t in targets])
     if args.backend == "mavsdk":
         if args.start or getattr(args, "watch", False):

@@ -29,6 +29,20 @@ class VehicleTarget:
     url: LinkUrl
 
 
+def parse_sysids(text: str | None) -> list[int] | None:
+    """``--sysids 1,2,3`` as numbers (None: not given).
+
+    >>> parse_sysids("3,4")
+    [3, 4]
+    """
+    if text is None:
+        return None
+    try:
+        return [int(part) for part in text.split(",")]
+    except ValueError:
+        raise InputError(f"--sysids {text!r}: expected whole numbers separated by commas") from None
+
+
 def fleet_targets(
     urls: Sequence[str], vehicles: int, sysids: Sequence[int] | None = None
 ) -> list[VehicleTarget]:

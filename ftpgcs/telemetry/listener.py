@@ -42,7 +42,7 @@ from ftpgcs.errors import FtpgcsError, InputError, LinkError
 from ftpgcs.formats.plan_json import read_plan
 from ftpgcs.formats.waypoints import e7_text, read_waypoints
 from ftpgcs.link.connection import LinkUrl, TlogWriter
-from ftpgcs.link.fleet import FleetLinks, VehicleTarget, fleet_targets
+from ftpgcs.link.fleet import FleetLinks, VehicleTarget, fleet_targets, parse_sysids
 from ftpgcs.link.transport import AUTOPILOT_COMPID, Clock, Message, MonotonicClock, encoder, mavlink
 from ftpgcs.mission import Firmware
 from ftpgcs.scenario import load_scenario
@@ -629,15 +629,6 @@ def open_monitor(
     return monitor
 
 
-def _sysids(text: str | None) -> list[int] | None:
-    if text is None:
-        return None
-    try:
-        return [int(part) for part in text.split(",")]
-    except ValueError:
-        raise InputError(f"--sysids {text!r}: expected whole numbers separated by commas") from None
-
-
 def run_monitor(args: argparse.Namespace) -> int:
     """``ftpgcs monitor --plan DIR URL... [--sysids 1,2] [--log DIR] [--timeout S]``.
 
@@ -659,7 +650,7 @@ def run_monitor(args: argparse.Namespace) -> int:
     try:
         plan_dir = Path(args.plan)
         plan = load_plan(plan_dir)
-        targets = fleet_targets(args.urls, len(plan.vehicles), _sysids(args.sysids))
+        targets = fleet_targets(args.urls, len(plan.vehicles), parse_sysids(args.sysids))
         log_dir = Path(args.log) if args.log else default_log_dir(plan_dir)
         timeout_s = args.timeout if args.timeout is not None else default_timeout_s(plan)
         if timeout_s <= 0:
