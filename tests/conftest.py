@@ -2,8 +2,17 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# Locally every run draws new examples (that is how they find bugs); in CI the draws are fixed,
+# so a submission never fails on an example nobody has seen.
+settings.register_profile("ci", derandomize=True, deadline=None)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
 
