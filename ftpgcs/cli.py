@@ -278,6 +278,21 @@ def _link_options(
     )
 
 
+def _cmd_bench_compare(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import compare
+    from ftpgcs.planning.solve import ALGORITHMS
+
+    names = [a.strip() for a in args.algorithms.split(",") if a.strip()]
+    unknown = [a for a in names if a not in ALGORITHMS]
+    if unknown or not names:
+        raise InputError(f"--algorithms: unknown {unknown} (known: {', '.join(ALGORITHMS)})")
+    if args.instances < 1:
+        raise InputError("--instances must be >= 1")
+    out = Path(args.out) if args.out else None
+    print(compare.run(names, instances=args.instances, seed=args.seed, out_dir=out))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ftpgcs.planning.solve import ALGORITHMS
 
@@ -390,6 +405,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="where the base station sits in the 2000 m field (default: centre)",
     )
     bp.set_defaults(func=_cmd_bench_paper)
+    bc = bsub.add_parser("compare", help="planners side by side on the paper's Fig. 7 fields")
+    bc.add_argument(
+        "--algorithms",
+        default="ftpm,balanced",
+        help="comma-separated, first is the reference (default ftpm,balanced)",
+    )
+    bc.add_argument("--instances", type=int, default=20)
+    bc.add_argument("--seed", type=int, default=2024)
+    bc.add_argument("--out", help="also write compare.csv here")
+    bc.set_defaults(func=_cmd_bench_compare)
     return parser
 
 

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 
+from ftpgcs.planning.balanced import balanced_split
 from ftpgcs.planning.bounds import lower_bound_s, paper_lower_bound_s
 from ftpgcs.planning.ftpm import split_tour
 from ftpgcs.planning.ftpsa import ftpsa_tour
@@ -45,7 +47,30 @@ def plan_ftpm_fleets(problem: Problem, fleet_sizes: Sequence[int]) -> dict[int, 
     return plans
 
 
-ALGORITHMS: dict[str, Planner] = {"ftpm": plan_ftpm, "ftpsa": plan_ftpsa}
+def plan_balanced(problem: Problem) -> FlightPlan:
+    """FTPSA's tour split for the shortest longest mission (balanced.py); never worse than
+    FTPM on the same tour: where FTPM's split (which may share a hover) is shorter, it is kept.
+    """
+    pps = ppsa(problem)
+    tour = ftpsa_tour(problem, pps)
+    visit_bounds = pps_lower_bound(problem)
+    paper_bound = paper_lower_bound_s(problem, pps.time_s)
+    m = problem.fleet.vehicles
+    balanced = certify(
+        problem, "balanced", balanced_split(tour, problem, m), paper_bound, visit_bounds
+    )
+    ftpm = certify(problem, "ftpm", split_tour(tour, problem.fleet, m), paper_bound, visit_bounds)
+    if ftpm.max_time_s < balanced.max_time_s:
+        note = "balanced: FTPM's split of the same tour was shorter and is kept"
+        return replace(ftpm, algorithm="balanced", notes=(*ftpm.notes, note))
+    return balanced
+
+
+ALGORITHMS: dict[str, Planner] = {
+    "ftpm": plan_ftpm,
+    "ftpsa": plan_ftpsa,
+    "balanced": plan_balanced,
+}
 
 
 def plan(problem: Problem, algorithm: str = "ftpm") -> FlightPlan:
