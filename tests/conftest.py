@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
+from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
+
 # Locally every run draws new examples (that is how they find bugs); in CI the draws are fixed,
 # so a submission never fails on an example nobody has seen.
 settings.register_profile("ci", derandomize=True, deadline=None)
 if os.environ.get("CI"):
     settings.load_profile("ci")
 
-from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
 
 PAPER_RADIO = Radio(range_m=100.0, bandwidth=2.0, ref_snr_db=80.0, path_loss_exponent=3.0)
 
