@@ -3,9 +3,27 @@
 import ftpgcs
 
 EXPECTED = {
-    "ALGORITHMS", "Base", "Evaluation", "FlightPlan", "Fleet", "FtpgcsError", "InputError",
-    "Leg", "LegKind", "LocalFrame", "PlanningError", "Problem", "Radio", "Scenario",
-    "ScenarioError", "Sensor", "VehiclePlan", "__version__", "evaluate", "load_scenario", "plan",
+    "ALGORITHMS",
+    "Base",
+    "Evaluation",
+    "FlightPlan",
+    "Fleet",
+    "FtpgcsError",
+    "InputError",
+    "Leg",
+    "LegKind",
+    "LocalFrame",
+    "PlanningError",
+    "Problem",
+    "Radio",
+    "Scenario",
+    "ScenarioError",
+    "Sensor",
+    "VehiclePlan",
+    "__version__",
+    "evaluate",
+    "load_scenario",
+    "plan",
 }
 
 
