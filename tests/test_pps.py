@@ -124,3 +124,11 @@ def test_pps_is_the_same_for_every_entry_direction() -> None:
     p = make_problem([(0.0, 0.0), (500.0, 200.0)], [7.0, 7.0])
     s = ppsa(p)
     assert s.time_s[0] == s.time_s[1] and s.depth_m[0] == s.depth_m[1]
+
+
+def test_the_paper_grid_refuses_to_exhaust_the_machine() -> None:
+    from ftpgcs.errors import PlanningError
+
+    p = make_problem([(0.0, 0.0)], [1.0])
+    with pytest.raises(PlanningError, match="algorithm balanced"):
+        paper_grid(p, grid_n=1000)  # 112 million nodes for the paper's Fig. 7 fleet

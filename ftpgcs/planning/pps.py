@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ftpgcs.errors import PlanningError
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.radio import rate
 
@@ -66,6 +67,13 @@ class PpsGrid:
         return cls(x_m, w_m, travel, h_out[:, None] + v_out, h_in[:, None] + v_in, c)
 
 
+MAX_GRID_CELLS = 40_000_000
+BOUNDED_GRID_N = 40
+"""The grid parameter n that planners beyond the paper use whatever the number of sensors:
+delta = r/240, so by Theorem 2 each visit is within r/(40 v_f) of the best (0.2 s for the
+paper's r = 80 m and v_f = 10 m/s), and PPSA costs O(n) rather than O(n^3)."""
+
+
 def paper_grid(problem: Problem, grid_n: int | None = None) -> PpsGrid:
     """Algorithm 1's grid: delta = r/(6n) along the radius, eta = delta*v_h/v_f down the dive.
 
@@ -80,6 +88,15 @@ def paper_grid(problem: Problem, grid_n: int | None = None) -> PpsGrid:
     eta = delta / fleet.horizontal_speed_m_s * fleet.vertical_speed_m_s
     span = fleet.cruise_alt_m - fleet.min_alt_m
     tau = math.ceil(span / eta - 1e-9)
+    cells = (6 * n + 1) * (tau + 1)
+    if cells > MAX_GRID_CELLS:
+        # The paper's grid grows as n^2 per sensor; past this it would take minutes and
+        # gigabytes. Say so rather than exhaust the machine.
+        raise PlanningError(
+            f"PPSA's paper grid for n = {n} has {cells:,} nodes (more than "
+            f"{MAX_GRID_CELLS:,}): the paper-faithful planners suit a few hundred sensors; "
+            "use --algorithm balanced, whose grid does not grow with n"
+        )
     x: FloatArray = np.arange(6 * n + 1, dtype=np.float64) * delta
     x[-1] = r
     w: FloatArray = np.minimum(np.arange(tau + 1) * eta, span).astype(np.float64)

@@ -13,7 +13,7 @@ from ftpgcs.planning.ftpm import split_tour
 from ftpgcs.planning.ftpsa import ftpsa_tour
 from ftpgcs.planning.hovers import fit_hovers
 from ftpgcs.planning.plan import FlightPlan, Leg, VehiclePlan
-from ftpgcs.planning.pps import FloatArray, pps_lower_bound, ppsa
+from ftpgcs.planning.pps import BOUNDED_GRID_N, FloatArray, paper_grid, pps_lower_bound, ppsa
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.route import Stop, legs_for
 
@@ -50,8 +50,9 @@ def plan_ftpm_fleets(problem: Problem, fleet_sizes: Sequence[int]) -> dict[int, 
 def plan_balanced(problem: Problem) -> FlightPlan:
     """FTPSA's tour split for the shortest longest mission (balanced.py); never worse than
     FTPM on the same tour: where FTPM's split (which may share a hover) is shorter, it is kept.
+    PPSA runs on a grid that stops growing past BOUNDED_GRID_N sensors (pps.py).
     """
-    pps = ppsa(problem)
+    pps = ppsa(problem, paper_grid(problem, min(problem.n, BOUNDED_GRID_N)))
     tour = ftpsa_tour(problem, pps)
     visit_bounds = pps_lower_bound(problem)
     paper_bound = paper_lower_bound_s(problem, pps.time_s)
