@@ -40,8 +40,7 @@ def _plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from ftpgcs.formats.bundle import write_outputs
-    from ftpgcs.mission import build_missions
-    from ftpgcs.planning.flight_time import params_for
+    from ftpgcs.mission import scenario_missions
     from ftpgcs.planning.solve import plan
     from ftpgcs.scenario import load_scenario
 
@@ -51,8 +50,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         raise InputError(f"--out {out}: exists and is not a directory")
     result = plan(scenario.problem, args.algorithm)
     firmware = Firmware(args.firmware)
-    autopilot = params_for(firmware, dict(scenario.autopilot))
-    missions = build_missions(result, scenario.problem, scenario.frame, firmware, autopilot)
+    missions = scenario_missions(scenario, result, firmware)
     written = write_outputs(out, scenario, result, missions)
     print(_plan_table(result, scenario.problem, scenario.name))
     times = ", ".join(f"{t:.1f}" for t in missions.mission_time_s)
@@ -150,19 +148,10 @@ def _upload(
 
 
 def _cmd_upload(args: argparse.Namespace) -> int:
-    from ftpgcs.formats.qgcplan import read_qgc_plan
-    from ftpgcs.formats.waypoints import read_waypoints
+    from ftpgcs.formats.mission_files import read_mission_file
 
     firmware = Firmware(args.firmware)
-    missions = []
-    for k, name in enumerate(args.files, start=1):
-        path = Path(name)
-        if path.suffix == ".plan":
-            missions.append(read_qgc_plan(path, k, firmware))
-        elif path.suffix == ".waypoints":
-            missions.append(read_waypoints(path, firmware, k))
-        else:
-            raise InputError(f"{path}: expected a .waypoints or .plan file")
+    missions = [read_mission_file(Path(f), k, firmware) for k, f in enumerate(args.files, 1)]
     args.upload = args.to
     takeoff = next(
         (i.z for m in missions for i in m.items if i.command == MavCmd.NAV_TAKEOFF), 10.0
@@ -171,22 +160,13 @@ def _cmd_upload(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from ftpgcs.formats.qgcplan import read_qgc_plan
-    from ftpgcs.formats.waypoints import read_waypoints
-    from ftpgcs.mission import Firmware, fly_missions
+    from ftpgcs.formats.mission_files import read_mission_file
+    from ftpgcs.mission import fly_missions
     from ftpgcs.scenario import load_scenario
 
     scenario = load_scenario(Path(args.scenario))
-    missions = []
-    for k, name in enumerate(args.files, start=1):
-        path = Path(name)
-        if path.suffix == ".plan":
-            firmware = None if args.firmware is None else Firmware(args.firmware)
-            missions.append(read_qgc_plan(path, k, firmware))
-        elif path.suffix == ".waypoints":
-            missions.append(read_waypoints(path, Firmware(args.firmware or "ardupilot"), k))
-        else:
-            raise InputError(f"{path}: expected a .waypoints or .plan file")
+    firmware = None if args.firmware is None else Firmware(args.firmware)
+    missions = [read_mission_file(Path(f), k, firmware) for k, f in enumerate(args.files, 1)]
     result = fly_missions(missions, scenario.frame, scenario.problem)
     for k, (name, time_s) in enumerate(zip(args.files, result.vehicle_time_s, strict=True)):
         served = int((result.collected[k] > 0).sum())

@@ -4,17 +4,14 @@ on free loopback ports, upload and verify, start, the live view at a speed-up, t
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 from ftpgcs.console import ProgressBoard
 from ftpgcs.errors import FtpgcsError, InputError
-from ftpgcs.formats.atomic import write_bytes, write_text
 from ftpgcs.formats.bundle import write_outputs
 from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
-from ftpgcs.mission import Firmware, build_missions
-from ftpgcs.planning.flight_time import params_for
+from ftpgcs.mission import Firmware, scenario_missions
 from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import load_scenario
 
@@ -35,13 +32,7 @@ def bundled_example() -> Path:
 def run_demo(args: argparse.Namespace) -> int:
     from ftpgcs.sim.fleet import SimFleet
     from ftpgcs.telemetry.listener import default_timeout_s, format_summary, open_monitor
-    from ftpgcs.telemetry.report import (
-        flight_report,
-        format_report,
-        read_log,
-        render_report_png,
-        report_json,
-    )
+    from ftpgcs.telemetry.report import format_report, write_report
 
     scenario_path = Path(args.scenario) if args.scenario else bundled_example()
     scenario = load_scenario(scenario_path)
@@ -54,8 +45,7 @@ def run_demo(args: argparse.Namespace) -> int:
 
     print(f"1. planning {scenario.name}: {problem.n} sensors, {m} copters ({firmware})")
     flight_plan = plan(problem, args.algorithm)
-    autopilot = params_for(firmware, dict(scenario.autopilot))
-    missions = build_missions(flight_plan, problem, scenario.frame, firmware, autopilot)
+    missions = scenario_missions(scenario, flight_plan, firmware)
     plan_dir = out / "plan"
     written = write_outputs(plan_dir, scenario, flight_plan, missions)
     print(
@@ -93,11 +83,7 @@ def run_demo(args: argparse.Namespace) -> int:
     print(format_summary(summary))
 
     print("5. report")
-    log = read_log(log_dir)
-    report = flight_report(log)
-    write_text(log_dir / "report.json", json.dumps(report_json(report), indent=1) + "\n")
-    write_bytes(log_dir / "report.png", render_report_png(log, report))
-    print(format_report(report))
+    print(format_report(write_report(log_dir)))
     print(
         f"\noutputs: the plan and missions in {plan_dir}/ (plan.png, vehicle-K.waypoints, "
         f"vehicle-K.plan, plan.geojson), the flight logs and report in {log_dir}/ "

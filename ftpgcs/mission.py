@@ -30,6 +30,7 @@ from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s, params
 from ftpgcs.planning.hovers import fit_hovers
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point, VehiclePlan
 from ftpgcs.planning.problem import Fleet, Problem
+from ftpgcs.scenario import Scenario
 
 
 class Firmware(StrEnum):
@@ -124,15 +125,7 @@ class Mission:
     @property
     def home_item(self) -> MissionItem:
         """Line 0 of a .waypoints file: the planned home, for either firmware."""
-        return MissionItem(
-            0,
-            MavFrame.GLOBAL,
-            MavCmd.NAV_WAYPOINT,
-            current=1,
-            x=deg_e7(self.home_lat_deg),
-            y=deg_e7(self.home_lon_deg),
-            z=self.home_alt_amsl_m,
-        )
+        return home_item(self.home_lat_deg, self.home_lon_deg, self.home_alt_amsl_m)
 
     @property
     def flight_items(self) -> tuple[MissionItem, ...]:
@@ -163,6 +156,19 @@ def mission_from_items(
     items = _numbered(flight_items, home_item if firmware is Firmware.ARDUPILOT else None)
     return Mission(
         vehicle, firmware, home.lat_deg, home.lon_deg, home_alt, items, horizontal, vertical
+    )
+
+
+def home_item(lat_deg: float, lon_deg: float, alt_amsl_m: float) -> MissionItem:
+    """The planned home: seq 0, absolute altitude, current."""
+    return MissionItem(
+        0,
+        MavFrame.GLOBAL,
+        MavCmd.NAV_WAYPOINT,
+        current=1,
+        x=deg_e7(lat_deg),
+        y=deg_e7(lon_deg),
+        z=alt_amsl_m,
     )
 
 
@@ -344,18 +350,17 @@ def build_missions(
     return FleetMissions(tuple(missions), result, expected)
 
 
+def scenario_missions(scenario: Scenario, plan: FlightPlan, firmware: Firmware) -> FleetMissions:
+    """``build_missions`` for a scenario, with its [autopilot] overrides of the defaults."""
+    autopilot = params_for(firmware, dict(scenario.autopilot))
+    return build_missions(plan, scenario.problem, scenario.frame, firmware, autopilot)
+
+
 def _mission(
     vehicle: int, firmware: Firmware, frame: LocalFrame, items: Sequence[MissionItem], fleet: Fleet
 ) -> Mission:
-    home = MissionItem(
-        0,
-        MavFrame.GLOBAL,
-        MavCmd.NAV_WAYPOINT,
-        current=1,
-        x=deg_e7(frame.lat_deg),
-        y=deg_e7(frame.lon_deg),
-        z=float32(frame.alt_amsl_m),
-    )
+    # Uploaded, so its altitude is what the float32 field will hold.
+    home = home_item(frame.lat_deg, frame.lon_deg, float32(frame.alt_amsl_m))
     numbered = _numbered(items, home if firmware is Firmware.ARDUPILOT else None)
     return Mission(
         vehicle,

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Any
 
 from ftpgcs.errors import InputError
-from ftpgcs.formats.atomic import write_text
 from ftpgcs.mission import FleetMissions
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, VehiclePlan
 from ftpgcs.planning.problem import Problem
@@ -99,10 +98,6 @@ def plan_json_text(
 ) -> str:
     doc = plan_to_json(plan, problem, scenario_name, missions)
     return json.dumps(doc, indent=1, allow_nan=False) + "\n"
-
-
-def write_plan(path: Path, plan: FlightPlan, problem: Problem, scenario_name: str = "") -> None:
-    write_text(path, plan_json_text(plan, problem, scenario_name))
 
 
 def read_plan(path: Path, problem: Problem) -> FlightPlan:

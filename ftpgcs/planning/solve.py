@@ -7,12 +7,13 @@ from dataclasses import replace
 
 import numpy as np
 
+from ftpgcs.errors import InputError
 from ftpgcs.planning.balanced import balanced_split
 from ftpgcs.planning.bounds import lower_bound_s, paper_lower_bound_s
 from ftpgcs.planning.ftpm import split_tour
 from ftpgcs.planning.ftpsa import ftpsa_tour
 from ftpgcs.planning.hovers import fit_hovers
-from ftpgcs.planning.plan import FlightPlan, Leg, VehiclePlan
+from ftpgcs.planning.plan import FlightPlan, VehiclePlan
 from ftpgcs.planning.pps import BOUNDED_GRID_N, FloatArray, paper_grid, pps_lower_bound, ppsa
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.route import Stop, legs_for
@@ -79,8 +80,6 @@ def plan(problem: Problem, algorithm: str = "ftpm") -> FlightPlan:
     try:
         planner = ALGORITHMS[algorithm]
     except KeyError:
-        from ftpgcs.errors import InputError
-
         known = ", ".join(sorted(ALGORITHMS))
         raise InputError(f"unknown algorithm {algorithm!r} (known: {known})") from None
     return planner(problem)
@@ -126,7 +125,3 @@ def certify(
         paper_bound_s,
         notes,
     )
-
-
-def legs_of(plan: FlightPlan) -> list[tuple[Leg, ...]]:
-    return [v.legs for v in plan.vehicles]

@@ -402,6 +402,20 @@ def render_report_png(log: FlightLog, report: FlightReport) -> bytes:
 # --- The command line --------------------------------------------------------------------------
 
 
+def write_report(log_dir: Path) -> FlightReport:
+    """Read a log directory, write its report.json and report.png, and return the report."""
+    log = read_log(log_dir)
+    report = flight_report(log)
+    text = json.dumps(report_json(report), indent=1, allow_nan=False) + "\n"
+    png = render_report_png(log, report)
+    try:
+        write_text(log_dir / "report.json", text)
+        write_bytes(log_dir / "report.png", png)
+    except OSError as error:
+        raise InputError(f"{log_dir}: cannot write the report: {error}") from None
+    return report
+
+
 def run_report(args: argparse.Namespace) -> int:
     """``ftpgcs report LOGDIR``: one positional argument, ``logdir``::
 
@@ -415,15 +429,7 @@ def run_report(args: argparse.Namespace) -> int:
     """
     try:
         log_dir = Path(args.logdir)
-        log = read_log(log_dir)
-        report = flight_report(log)
-        text = json.dumps(report_json(report), indent=1, allow_nan=False) + "\n"
-        png = render_report_png(log, report)
-        try:
-            write_text(log_dir / "report.json", text)
-            write_bytes(log_dir / "report.png", png)
-        except OSError as error:
-            raise InputError(f"{log_dir}: cannot write the report: {error}") from None
+        report = write_report(log_dir)
     except FtpgcsError as error:
         print(f"ftpgcs: error: {error}", file=sys.stderr)
         return error.exit_code
