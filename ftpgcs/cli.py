@@ -9,6 +9,8 @@ from pathlib import Path
 
 from ftpgcs.errors import FtpgcsError, InputError
 from ftpgcs.mission import Firmware, MavCmd, Mission
+from ftpgcs.planning.evaluate import Evaluation
+from ftpgcs.planning.flight_time import AutopilotParams
 from ftpgcs.planning.plan import FlightPlan, LegKind
 from ftpgcs.planning.problem import Problem
 
@@ -40,7 +42,7 @@ def _plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from ftpgcs.formats.bundle import write_outputs
-    from ftpgcs.mission import scenario_missions
+    from ftpgcs.mission import planning_problem, scenario_missions
     from ftpgcs.planning.solve import plan
     from ftpgcs.scenario import load_scenario
 
@@ -48,14 +50,19 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a directory")
-    result = plan(scenario.problem, args.algorithm)
     firmware = Firmware(args.firmware)
+    result = plan(planning_problem(scenario, firmware), args.algorithm)
     missions = scenario_missions(scenario, result, firmware)
     written = write_outputs(out, scenario, result, missions)
     print(_plan_table(result, scenario.problem, scenario.name))
     times = ", ".join(f"{t:.1f}" for t in missions.mission_time_s)
     expected = ", ".join(f"{t:.1f}" for t in missions.expected_time_s)
     print(f"{args.firmware} missions as written (hovers rounded as stored): {times} s")
+    margin = missions.params
+    print(
+        f"robust to {margin.position_error_m:g} m of position error and corners cut by "
+        f"{margin.acceptance_radius_m:g} m: every sensor's data collected"
+    )
     print(
         f"expected flight times (braking at stops, {args.firmware}'s take-off and landing): "
         f"{expected} s"
@@ -160,29 +167,79 @@ def _cmd_upload(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
+    from ftpgcs.autopilots import autopilot
     from ftpgcs.formats.mission_files import read_mission_file
-    from ftpgcs.mission import fly_missions
+    from ftpgcs.mission import fly_missions, robust_check
     from ftpgcs.scenario import load_scenario
 
     scenario = load_scenario(Path(args.scenario))
     firmware = None if args.firmware is None else Firmware(args.firmware)
     missions = [read_mission_file(Path(f), k, firmware) for k, f in enumerate(args.files, 1)]
-    result = fly_missions(missions, scenario.frame, scenario.problem)
-    for k, (name, time_s) in enumerate(zip(args.files, result.vehicle_time_s, strict=True)):
-        served = int((result.collected[k] > 0).sum())
+    problem = scenario.problem
+    pilot = autopilot(missions[0].firmware)
+    params = pilot.params(dict(scenario.autopilot))
+    if args.position_error is not None or args.acceptance_radius is not None:
+        from ftpgcs.planning.flight_time import with_overrides
+
+        given = {
+            "position_error_m": args.position_error,
+            "acceptance_radius_m": args.acceptance_radius,
+        }
+        params = with_overrides(params, {k: v for k, v in given.items() if v is not None})
+        problem.with_position_error(params.position_error_m)  # at most r/2, by name
+    drawn = fly_missions(missions, scenario.frame, problem)
+    result = robust_check(missions, scenario.frame, problem, params)
+    e, a = params.position_error_m, params.acceptance_radius_m
+    print(
+        f"robustness model ({pilot.firmware}): disks shrunk by {e:g} m of position error, "
+        f"pass-by waypoints cut by {a:g} m"
+    )
+    for k, (name, time_s) in enumerate(zip(args.files, drawn.vehicle_time_s, strict=True)):
+        served = int((drawn.collected[k] > 0).sum())
         print(f"vehicle {k + 1}: {time_s:.1f} s, gathers from {served} sensors  ({name})")
-    for v in result.violations:
+    for v in drawn.violations:
         print(f"violation: {v}")
     short = result.short
+    if short:
+        edge_only = robust_check(missions, scenario.frame, problem, _margins(params, e, 0.0))
+        corner_only = robust_check(missions, scenario.frame, problem, _margins(params, 0.0, a))
     for i in short:
-        sensor = scenario.problem.sensors[i]
-        print(f"short: sensor {sensor.id!r} gets {result.fraction[i]:.1%} of its data")
-    if short or result.violations:
+        sensor = problem.sensors[i]
+        why = _why_short(i, drawn, edge_only, corner_only, e, a)
+        print(f"short: sensor {sensor.id!r} gets {result.fraction[i]:.1%} of its data: {why}")
+    if short or drawn.violations:
         print(f"the missions do not collect every sensor's data ({len(short)} short)")
         return 1
-    longest = result.max_time_s
-    print(f"all {scenario.problem.n} sensors' data collected; longest mission {longest:.1f} s")
+    longest = drawn.max_time_s
+    print(f"all {problem.n} sensors' data collected; longest mission {longest:.1f} s")
     return 0
+
+
+def _margins(params: AutopilotParams, error_m: float, acceptance_m: float) -> AutopilotParams:
+    from dataclasses import replace
+
+    return replace(params, position_error_m=error_m, acceptance_radius_m=acceptance_m)
+
+
+def _why_short(
+    i: int, drawn: Evaluation, edge: Evaluation, corner: Evaluation, e: float, a: float
+) -> str:
+    """Which part of the robustness model takes sensor i's data away."""
+    if drawn.fraction[i] < 1.0 - 1e-9:
+        return f"only {drawn.fraction[i]:.1%} even as drawn, at the missions' speeds"
+    edge_short = edge.fraction[i] < 1.0 - 1e-9
+    corner_short = corner.fraction[i] < 1.0 - 1e-9
+    if edge_short and not corner_short:
+        return f"the track runs too close to its disk's edge: {e:g} m of position error loses it"
+    if corner_short and not edge_short:
+        return (
+            f"it is collected at a waypoint the copter passes without stopping: cutting that "
+            f"corner by {a:g} m loses it (a hover there would make it a stop)"
+        )
+    return (
+        f"near its disk's edge and at a pass-by waypoint: {e:g} m of position error and "
+        f"{a:g} m corner cuts together lose it"
+    )
 
 
 def _cmd_monitor(args: argparse.Namespace) -> int:
@@ -367,6 +424,19 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["ardupilot", "px4"],
         default=None,
         help="how to read .waypoints (default ardupilot); .plan files say it themselves",
+    )
+    c.add_argument(
+        "--position-error",
+        type=float,
+        metavar="M",
+        help="metres of position error to allow for (default: the scenario's [autopilot] "
+        "position_error_m, else 2.5; 0 with --acceptance-radius 0 is the paper's model)",
+    )
+    c.add_argument(
+        "--acceptance-radius",
+        type=float,
+        metavar="M",
+        help="metres by which pass-by waypoints are cut (default: the firmware's own)",
     )
     c.set_defaults(func=_cmd_check)
 

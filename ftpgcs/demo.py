@@ -11,7 +11,7 @@ from ftpgcs.console import ProgressBoard
 from ftpgcs.errors import FtpgcsError, InputError
 from ftpgcs.formats.bundle import write_outputs
 from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
-from ftpgcs.mission import Firmware, scenario_missions
+from ftpgcs.mission import Firmware, planning_problem, scenario_missions
 from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import load_scenario
 
@@ -31,7 +31,7 @@ def bundled_example() -> Path:
 
 def run_demo(args: argparse.Namespace) -> int:
     from ftpgcs.sim.fleet import SimFleet
-    from ftpgcs.telemetry.listener import default_timeout_s, format_summary, open_monitor
+    from ftpgcs.telemetry.listener import default_timeout_s, open_monitor
     from ftpgcs.telemetry.report import format_report, write_report
 
     scenario_path = Path(args.scenario) if args.scenario else bundled_example()
@@ -44,7 +44,7 @@ def run_demo(args: argparse.Namespace) -> int:
     m = problem.fleet.vehicles
 
     print(f"1. planning {scenario.name}: {problem.n} sensors, {m} copters ({firmware})")
-    flight_plan = plan(problem, args.algorithm)
+    flight_plan = plan(planning_problem(scenario, firmware), args.algorithm)
     missions = scenario_missions(scenario, flight_plan, firmware)
     plan_dir = out / "plan"
     written = write_outputs(plan_dir, scenario, flight_plan, missions)
@@ -79,8 +79,8 @@ def run_demo(args: argparse.Namespace) -> int:
                     print(f"   vehicle {o.vehicle}: FAILED: {o.error}")
                 raise FtpgcsError(f"{len(failed)} of {m} vehicles could not start")
             print("4. flying (the live view follows; Ctrl-C ends it, logs kept)")
+            # run prints the live view and then the closing summary, once.
             summary = monitor.run(args.timeout or default_timeout_s(monitor.plan), view=True)
-    print(format_summary(summary))
 
     print("5. report")
     print(format_report(write_report(log_dir)))

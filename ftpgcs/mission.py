@@ -16,95 +16,52 @@ sensor's data. A hover the flight legs make unnecessary is left out.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from enum import IntEnum, StrEnum
 
-import numpy as np
 from scipy.spatial import cKDTree
 
+from ftpgcs.autopilots import Autopilot, autopilot
 from ftpgcs.errors import InputError, PlanningError
 from ftpgcs.geodesy import LocalFrame
+from ftpgcs.items import (
+    POSITIONAL,
+    Firmware,
+    MavCmd,
+    MavFrame,
+    MissionItem,
+    SpeedType,
+    deg_e7,
+    float32,
+    home_item,
+)
+from ftpgcs.planning.corners import cut_corners
 from ftpgcs.planning.evaluate import Evaluation, evaluate
-from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s, params_for
+from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s
 from ftpgcs.planning.hovers import fit_hovers
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point, VehiclePlan
 from ftpgcs.planning.problem import Fleet, Problem
 from ftpgcs.scenario import Scenario
 
-
-class Firmware(StrEnum):
-    ARDUPILOT = "ardupilot"
-    PX4 = "px4"
-
-
-class MavFrame(IntEnum):
-    GLOBAL = 0  # absolute altitude (AMSL): ArduPilot's home item
-    MISSION = 2  # no position: DO commands
-    GLOBAL_RELATIVE_ALT = 3  # altitude above home
-    GLOBAL_INT = 5
-    GLOBAL_RELATIVE_ALT_INT = 6
-
-
-class MavCmd(IntEnum):
-    NAV_WAYPOINT = 16
-    NAV_LOITER_TIME = 19
-    NAV_RETURN_TO_LAUNCH = 20
-    NAV_LAND = 21
-    NAV_TAKEOFF = 22
-    DO_CHANGE_SPEED = 178
-
-
-class SpeedType(IntEnum):
-    AIRSPEED = 0
-    GROUND_SPEED = 1
-    CLIMB_SPEED = 2
-    DESCENT_SPEED = 3
-
-
-POSITIONAL = frozenset(
-    {
-        MavCmd.NAV_WAYPOINT,
-        MavCmd.NAV_LOITER_TIME,
-        MavCmd.NAV_LAND,
-        MavCmd.NAV_TAKEOFF,
-    }
-)
-
-# ArduCopter keeps a loiter time as uint16 seconds.
-_ARDUPILOT_MAX_HOVER_S = 65535
-
-
-@dataclass(frozen=True)
-class MissionItem:
-    """One MISSION_ITEM_INT: x, y are degrees * 1e7, z metres (frame says from where)."""
-
-    seq: int
-    frame: int
-    command: int
-    current: int = 0
-    autocontinue: int = 1
-    param1: float = 0.0
-    param2: float = 0.0
-    param3: float = 0.0
-    param4: float = 0.0
-    x: int = 0
-    y: int = 0
-    z: float = 0.0
-    mission_type: int = 0
-
-    @property
-    def lat_deg(self) -> float:
-        return self.x / 1e7
-
-    @property
-    def lon_deg(self) -> float:
-        return self.y / 1e7
-
-    @property
-    def is_home(self) -> bool:
-        """ArduPilot's planned home: seq 0 in an absolute frame."""
-        return self.seq == 0 and self.frame in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT)
+__all__ = [
+    "POSITIONAL",
+    "Firmware",
+    "FleetMissions",
+    "MavCmd",
+    "MavFrame",
+    "Mission",
+    "MissionItem",
+    "SpeedType",
+    "build_missions",
+    "deg_e7",
+    "float32",
+    "fly_missions",
+    "home_item",
+    "mission_from_items",
+    "mission_legs",
+    "planning_problem",
+    "scenario_missions",
+]
 
 
 @dataclass(frozen=True)
@@ -153,53 +110,10 @@ def mission_from_items(
                 vertical = vertical or float(item.param2)
     home_alt = float(home.z) if home_alt_amsl_m is None else home_alt_amsl_m
     home_item = replace(home, seq=0, frame=MavFrame.GLOBAL, current=1)
-    items = _numbered(flight_items, home_item if firmware is Firmware.ARDUPILOT else None)
+    items = _numbered(flight_items, home_item if autopilot(firmware).home_at_seq0 else None)
     return Mission(
         vehicle, firmware, home.lat_deg, home.lon_deg, home_alt, items, horizontal, vertical
     )
-
-
-def home_item(lat_deg: float, lon_deg: float, alt_amsl_m: float) -> MissionItem:
-    """The planned home: seq 0, absolute altitude, current."""
-    return MissionItem(
-        0,
-        MavFrame.GLOBAL,
-        MavCmd.NAV_WAYPOINT,
-        current=1,
-        x=deg_e7(lat_deg),
-        y=deg_e7(lon_deg),
-        z=alt_amsl_m,
-    )
-
-
-def deg_e7(deg: float) -> int:
-    """Degrees as MISSION_ITEM_INT stores them: round, not truncate (int() is off by one).
-
-    >>> deg_e7(-35.36326249), deg_e7(149.16523751)
-    (-353632625, 1491652375)
-    """
-    return round(deg * 1e7)
-
-
-def float32(value: float) -> float:
-    return float(np.float32(value))
-
-
-def hover_rounding(firmware: Firmware) -> Callable[[float], float]:
-    """How a firmware stores a hover time, rounded up so the hover is never shorter."""
-    if firmware is Firmware.ARDUPILOT:
-        return lambda s: float(math.ceil(s - 1e-9)) if s > 0 else 0.0
-
-    def px4(s: float) -> float:
-        # Tenths of a second read well and cost nothing; param1 is a float32 on the wire,
-        # so take the first float32 at or above the need.
-        s = math.ceil(s * 10.0 - 1e-9) / 10.0
-        value = np.float32(s)
-        while float(value) < s:
-            value = np.nextafter(value, np.float32(np.inf))
-        return float(value)
-
-    return px4
 
 
 # --- plan -> items ---------------------------------------------------------------------------
@@ -211,27 +125,15 @@ def _position(frame: LocalFrame, point: Point) -> tuple[int, int]:
 
 
 def _items_for(
-    vehicle: VehiclePlan, frame: LocalFrame, fleet: Fleet, firmware: Firmware
+    vehicle: VehiclePlan, frame: LocalFrame, fleet: Fleet, pilot: Autopilot, acceptance_m: float
 ) -> list[MissionItem]:
     """Unnumbered items (seq filled in later) for one vehicle's legs."""
     items: list[MissionItem] = []
     if not vehicle.legs:
         return items
     rel = MavFrame.GLOBAL_RELATIVE_ALT
-    speeds = [(SpeedType.GROUND_SPEED, fleet.horizontal_speed_m_s)]
-    if firmware is Firmware.ARDUPILOT:
-        # ArduCopter honours climb and descent types in missions; PX4 reads any type as its
-        # cruise speed, so it only gets the ground speed (vertical speeds are parameters).
-        speeds += [
-            (SpeedType.CLIMB_SPEED, fleet.vertical_speed_m_s),
-            (SpeedType.DESCENT_SPEED, fleet.vertical_speed_m_s),
-        ]
-    for kind, speed in speeds:
-        items.append(
-            MissionItem(
-                0, MavFrame.MISSION, MavCmd.DO_CHANGE_SPEED, param1=kind, param2=speed, param3=-1.0
-            )
-        )
+    items += pilot.speed_items(fleet.horizontal_speed_m_s, fleet.vertical_speed_m_s)
+    waypoint_p2 = pilot.waypoint_param2(acceptance_m)
     for leg in vehicle.legs:
         x, y = _position(frame, leg.end)
         z = float32(leg.end[2])
@@ -251,7 +153,9 @@ def _items_for(
             case LegKind.LAND:
                 items.append(MissionItem(0, rel, MavCmd.NAV_LAND, x=x, y=y, z=0.0))
             case _:
-                items.append(MissionItem(0, rel, MavCmd.NAV_WAYPOINT, x=x, y=y, z=z))
+                items.append(
+                    MissionItem(0, rel, MavCmd.NAV_WAYPOINT, param2=waypoint_p2, x=x, y=y, z=z)
+                )
     for item in items:
         if item.command in POSITIONAL and item.x == 0 and item.y == 0:
             raise PlanningError(
@@ -270,13 +174,38 @@ def _numbered(items: Sequence[MissionItem], home: MissionItem | None) -> tuple[M
 class FleetMissions:
     missions: tuple[Mission, ...]
     evaluation: Evaluation
-    """The missions as written, flown in the model: times and data per sensor."""
+    """The missions as written, flown in the paper's model: times and data per sensor."""
     expected_time_s: tuple[float, ...]
     """The missions as the firmware flies them: braking at stops, its take-off and landing."""
+    robust: Evaluation
+    """The missions flown in the robustness model: disks shrunk by the position error, every
+    pass-by waypoint cut by the acceptance radius. Every sensor is collected in it."""
+    params: AutopilotParams
+    """The firmware's parameters these missions were built and checked with."""
 
     @property
     def mission_time_s(self) -> tuple[float, ...]:
         return self.evaluation.vehicle_time_s
+
+
+def planning_problem(scenario: Scenario, firmware: Firmware) -> Problem:
+    """The problem to plan a scenario in: its disks shrunk by the firmware's position error
+    (or the scenario's ``[autopilot] position_error_m``)."""
+    params = autopilot(firmware).params(dict(scenario.autopilot))
+    return scenario.problem.with_position_error(params.position_error_m)
+
+
+def robust_check(
+    missions: Sequence[Mission], frame: LocalFrame, problem: Problem, params: AutopilotParams
+) -> Evaluation:
+    """Missions flown in the robustness model (see ``FleetMissions.robust``)."""
+    robust = problem.with_position_error(params.position_error_m)
+    flights = [mission_legs(m, frame, problem) for m in missions]
+    legs = [cut_corners(f.legs, params.acceptance_radius_m)[0] for f in flights]
+    return evaluate(_flown_problem(robust, flights), legs)
+
+
+_MAX_FIT_ROUNDS = 6
 
 
 def build_missions(
@@ -284,76 +213,115 @@ def build_missions(
     problem: Problem,
     frame: LocalFrame,
     firmware: Firmware = Firmware.ARDUPILOT,
-    autopilot: AutopilotParams | None = None,
+    params: AutopilotParams | None = None,
 ) -> FleetMissions:
-    """Every vehicle's mission for ``firmware``, with hovers fitted to the items as stored.
+    """Every vehicle's mission for ``firmware``, with hovers fitted to the items as stored and
+    as flown in the robustness model.
 
-    ``autopilot`` (default: the firmware's published defaults) gives the expected times.
+    ``params`` (default: the firmware's published defaults) give the robustness model
+    (position error, acceptance radius) and the expected times. Each hover point is first
+    taken as passed by (its corner cut); the hovers the data still needs then become stops,
+    and the fit is repeated on that geometry until no new stop is needed. Hovers are sized
+    for the fastest vertical speed the firmware will really fly: PX4 climbs at its own
+    MPC_Z_V_AUTO_UP whatever the plan says, and a faster climb gathers less on the way.
+    Slower flight (acceleration, braking) only ever gathers more.
     """
     fleet = problem.fleet
-    params = autopilot or params_for(firmware)
-    # Hovers are sized for the fastest vertical speed the firmware will really fly: PX4
-    # climbs at its own MPC_Z_V_AUTO_UP whatever the plan says, and a faster climb gathers
-    # less on the way. Slower flight (acceleration, braking) only ever gathers more.
+    pilot = autopilot(firmware)
+    params = params or pilot.defaults
+    if plan.position_error_m < params.position_error_m - 1e-9:
+        raise PlanningError(
+            f"the plan allows for {plan.position_error_m:g} m of position error, the "
+            f"{firmware} missions for {params.position_error_m:g} m: plan in "
+            "problem.with_position_error(...) (mission.planning_problem for a scenario)"
+        )
     fastest_vertical_m_s = max(
         v
         for v in (fleet.vertical_speed_m_s, params.climb_speed_m_s, params.descent_speed_m_s)
         if v is not None
     )
-    sizing = problem.with_speeds(fleet.horizontal_speed_m_s, fastest_vertical_m_s)
+    robust = problem.with_position_error(params.position_error_m)
+    sizing = robust.with_speeds(fleet.horizontal_speed_m_s, fastest_vertical_m_s)
     drafts = []
     for k, vehicle in enumerate(plan.vehicles, start=1):
-        items = _items_for(vehicle, frame, fleet, firmware)
+        items = _items_for(vehicle, frame, fleet, pilot, params.acceptance_radius_m)
         drafts.append(_mission(k, firmware, frame, items, fleet))
     flights = [mission_legs(m, frame, problem) for m in drafts]
-    fitted = fit_hovers(sizing, [f.legs for f in flights], hover_rounding(firmware))
+    hovers = [{j for j, leg in enumerate(f.legs) if leg.kind is LegKind.HOVER} for f in flights]
+    stops: list[set[int]] = [set() for _ in flights]
+    for _ in range(_MAX_FIT_ROUNDS):
+        cut = [
+            cut_corners(f.legs, params.acceptance_radius_m, hovers[k] - stops[k])
+            for k, f in enumerate(flights)
+        ]
+        fitted = fit_hovers(sizing, [legs for legs, _ in cut], pilot.hover_s, keep_unneeded=True)
+        hover_s: dict[tuple[int, int], float] = {
+            (k, cut[k][1][j]): s for (k, j), s in fitted.hover_s.items()
+        }
+        grown = False
+        for (k, j), s in hover_s.items():
+            if s > 0 and j not in stops[k]:
+                stops[k].add(j)
+                grown = True
+        if not grown:
+            break
     missions = []
     for k, (draft, flight) in enumerate(zip(drafts, flights, strict=True)):
+        # A stop keeps its loiter even where the data is in by the time it gets there.
         new_p1 = {
-            flight.item_of_leg[j]: hover_s for (vk, j), hover_s in fitted.hover_s.items() if vk == k
+            flight.item_of_leg[j]: max(hover_s.get((k, j), 0.0), pilot.hover_s(1e-3))
+            for j in stops[k]
         }
         items = []
         for index, item in enumerate(draft.items):
             if item.is_home:
                 continue
             if item.command == MavCmd.NAV_LOITER_TIME:
-                hover_s = new_p1.get(index, 0.0)
-                if hover_s <= 0.0:
-                    # No hover item where the data is already in; the point stays on the path
-                    # (as a waypoint) unless the previous waypoint already marks it.
+                if index not in new_p1:
+                    # No hover where the data is already in; the point stays on the path (as
+                    # a waypoint) unless the previous waypoint already marks it.
                     last = items[-1] if items else None
                     if last is None or (last.x, last.y, last.z) != (item.x, item.y, item.z):
-                        items.append(replace(item, command=MavCmd.NAV_WAYPOINT, param1=0.0))
+                        waypoint = replace(
+                            item,
+                            command=MavCmd.NAV_WAYPOINT,
+                            param1=0.0,
+                            param2=pilot.waypoint_param2(params.acceptance_radius_m),
+                        )
+                        items.append(waypoint)
                     continue
-                if firmware is Firmware.ARDUPILOT and hover_s > _ARDUPILOT_MAX_HOVER_S:
+                seconds = new_p1[index]
+                if seconds > pilot.max_hover_s:
                     raise PlanningError(
-                        f"vehicle {k + 1}: a hover of {hover_s:.0f} s exceeds ArduCopter's "
-                        f"{_ARDUPILOT_MAX_HOVER_S} s"
+                        f"vehicle {k + 1}: a hover of {seconds:.0f} s exceeds {firmware}'s "
+                        f"{pilot.max_hover_s:.0f} s"
                     )
-                item = replace(item, param1=hover_s)
+                item = replace(item, param1=seconds)
             items.append(item)
         missions.append(_mission(k + 1, firmware, frame, items, fleet))
     final = [mission_legs(m, frame, problem).legs for m in missions]
-    if evaluate(sizing, final).short:
+    flown = [cut_corners(legs, params.acceptance_radius_m)[0] for legs in final]
+    if evaluate(sizing, flown).short:
         raise PlanningError(
-            f"the {firmware} missions as written miss data (sized for the "
-            f"firmware's {fastest_vertical_m_s:g} m/s vertical speed)"
+            f"the {firmware} missions as written miss data in the robustness model (sized for "
+            f"the firmware's {fastest_vertical_m_s:g} m/s vertical speed)"
         )
-    result = evaluate(problem, final)
-    if result.short:
-        ids = ", ".join(problem.sensors[i].id for i in result.short)
+    robust_result = evaluate(robust, flown)
+    if robust_result.short:
+        ids = ", ".join(problem.sensors[i].id for i in robust_result.short)
         raise PlanningError(f"the {firmware} missions as written miss data of: {ids}")
+    result = evaluate(problem.with_position_error(0.0), final)
     expected = tuple(
         expected_time_s(legs, params, fleet.horizontal_speed_m_s, fleet.vertical_speed_m_s)
         for legs in final
     )
-    return FleetMissions(tuple(missions), result, expected)
+    return FleetMissions(tuple(missions), result, expected, robust_result, params)
 
 
 def scenario_missions(scenario: Scenario, plan: FlightPlan, firmware: Firmware) -> FleetMissions:
     """``build_missions`` for a scenario, with its [autopilot] overrides of the defaults."""
-    autopilot = params_for(firmware, dict(scenario.autopilot))
-    return build_missions(plan, scenario.problem, scenario.frame, firmware, autopilot)
+    params = autopilot(firmware).params(dict(scenario.autopilot))
+    return build_missions(plan, scenario.problem, scenario.frame, firmware, params)
 
 
 def _mission(
@@ -361,7 +329,7 @@ def _mission(
 ) -> Mission:
     # Uploaded, so its altitude is what the float32 field will hold.
     home = home_item(frame.lat_deg, frame.lon_deg, float32(frame.alt_amsl_m))
-    numbered = _numbered(items, home if firmware is Firmware.ARDUPILOT else None)
+    numbered = _numbered(items, home if autopilot(firmware).home_at_seq0 else None)
     return Mission(
         vehicle,
         firmware,
@@ -393,10 +361,14 @@ _SAME_M = 1e-3
 def mission_legs(mission: Mission, frame: LocalFrame, problem: Problem) -> MissionFlight:
     """Fly the items from the ground at home, as a copter in AUTO would, as model legs.
 
-    NAV_TAKEOFF climbs straight up and then, like PX4, goes to the item's position if it is
-    elsewhere; a waypoint, loiter or land item first flies to its position; DO_CHANGE_SPEED
-    sets the speeds (only one setting per mission: the model has one v_f and one v_h).
+    Each item is taken as the firmware keeps it (its altitude step, whole-second holds on
+    ArduCopter). NAV_TAKEOFF climbs straight up and then, like PX4, goes to the item's
+    position if it is elsewhere; a waypoint, loiter or land item first flies to its position,
+    and a waypoint's hold time or a loiter's time is a hover there; DO_CHANGE_SPEED sets the
+    speeds as the firmware reads them (only one setting per mission: the model has one v_f
+    and one v_h).
     """
+    pilot = autopilot(mission.firmware)
     r = problem.disk_radius_m
     tree = cKDTree(problem.xy_m)
     legs: list[Leg] = []
@@ -433,6 +405,7 @@ def mission_legs(mission: Mission, frame: LocalFrame, problem: Problem) -> Missi
     for index, item in enumerate(mission.items):
         if item.is_home:
             continue
+        item = replace(pilot.stored(item), x=item.x, y=item.y)
         command = item.command
         if command == MavCmd.DO_CHANGE_SPEED:
             kind, speed = int(item.param1), float(item.param2)
@@ -444,7 +417,10 @@ def mission_legs(mission: Mission, frame: LocalFrame, problem: Problem) -> Missi
                     "the model flies one horizontal and one vertical speed"
                 )
             seen_speed[kind] = speed
-            if kind in (SpeedType.AIRSPEED, SpeedType.GROUND_SPEED):
+            if (
+                kind in (SpeedType.AIRSPEED, SpeedType.GROUND_SPEED)
+                or not pilot.vertical_speed_items
+            ):
                 vf = speed
             else:
                 vh = speed  # climb and descent: the model has one vertical speed
@@ -474,7 +450,7 @@ def mission_legs(mission: Mission, frame: LocalFrame, problem: Problem) -> Missi
             flying = False
         else:
             go(index, target)
-            if command == MavCmd.NAV_LOITER_TIME:
+            if command == MavCmd.NAV_LOITER_TIME or item.param1 > 0:
                 sensor = sensor_at(target)
                 legs.append(Leg(LegKind.HOVER, target, target, float(item.param1), sensor))
                 owner.append(index)
@@ -484,11 +460,15 @@ def mission_legs(mission: Mission, frame: LocalFrame, problem: Problem) -> Missi
 def fly_missions(missions: Sequence[Mission], frame: LocalFrame, problem: Problem) -> Evaluation:
     """Evaluate missions (e.g. read back from files) with the speeds they set."""
     flights = [mission_legs(m, frame, problem) for m in missions]
+    return evaluate(_flown_problem(problem, flights), [f.legs for f in flights])
+
+
+def _flown_problem(problem: Problem, flights: Sequence[MissionFlight]) -> Problem:
+    """``problem`` at the speeds the missions set."""
     speeds = {(f.horizontal_speed_m_s, f.vertical_speed_m_s) for f in flights if f.legs}
     if len(speeds) > 1:
         raise InputError("the missions fly at different speeds; the model has one v_f and v_h")
-    flown = problem
     if speeds:
         vf, vh = speeds.pop()
-        flown = problem.with_speeds(vf, vh)
-    return evaluate(flown, [f.legs for f in flights])
+        return problem.with_speeds(vf, vh)
+    return problem

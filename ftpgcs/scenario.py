@@ -18,7 +18,7 @@ import numpy as np
 
 from ftpgcs.errors import ScenarioError
 from ftpgcs.geodesy import LocalFrame, check_origin
-from ftpgcs.planning.flight_time import OVERRIDABLE, params_for
+from ftpgcs.planning.flight_time import OVERRIDABLE, AutopilotParams, with_overrides
 from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
 
 _TOP_KEYS = ("name", "base", "radio", "fleet", "autopilot", "sensors", "sensors_file")
@@ -128,7 +128,13 @@ def _load(path: Path) -> Scenario:
             raise error.with_source(sensors_source) from None
         raise
     autopilot = _autopilot(doc)
+    if "position_error_m" in autopilot:
+        problem.with_position_error(autopilot["position_error_m"])  # at most r/2, by name
     return Scenario(name, base, problem, frame, autopilot)
+
+
+# Any valid parameters: the overrides are checked by putting them in place.
+_ANY_PARAMS = AutopilotParams(1.0, 1.0, None, None, None, 1.0, 1.0, None, 0.0, 0.0)
 
 
 def _autopilot(doc: Mapping[str, object]) -> dict[str, float]:
@@ -137,7 +143,7 @@ def _autopilot(doc: Mapping[str, object]) -> dict[str, float]:
     table = _table(doc, "autopilot")
     _check_keys(table, OVERRIDABLE, "autopilot.")
     values = {key: _number(value, f"autopilot.{key}") for key, value in table.items()}
-    params_for("ardupilot", values)  # validates each value, naming the field
+    with_overrides(_ANY_PARAMS, values)  # validates each value, naming the field
     return values
 
 

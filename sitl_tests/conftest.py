@@ -23,6 +23,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "sitl_tests" / "data" / "e2e.toml"
+TRANSIT = ROOT / "sitl_tests" / "data" / "transit.toml"  # the same fleet, no real hovers
 HOME = "-35.363262,149.165237,584.0"
 
 
@@ -110,6 +111,9 @@ def ardupilot_fleet() -> Iterator[Fleet]:
     try:
         for k in range(1, m + 1):
             home = HOME + ",0"
+            # Its own directory: SITL keeps eeprom.bin (parameters, the mission) in the cwd.
+            cwd = work / f"vehicle-{k}"
+            cwd.mkdir()
             cmd = [
                 binary,
                 "--model",
@@ -128,7 +132,11 @@ def ardupilot_fleet() -> Iterator[Fleet]:
             ]
             fleet.processes.append(
                 subprocess.Popen(
-                    cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+                    cmd,
+                    cwd=cwd,
+                    stdin=subprocess.DEVNULL,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
                 )
             )
             fleet.urls.append(f"tcp:127.0.0.1:{5760 + 10 * k}")
@@ -147,12 +155,16 @@ def px4_fleet() -> Iterator[Fleet]:
         pytest.skip("PX4 SITL: set PX4_SITL to the px4 binary of a SIH build")
     m = _vehicles()
     speedup = 5.0
-    etc = Path(binary).resolve().parent.parent / "etc"
+    etc = Path(os.environ.get("PX4_SITL_ETC") or Path(binary).resolve().parent.parent / "etc")
     lat, lon, alt = HOME.split(",")
     fleet = Fleet("px4", "px4", [], speedup)
     work = Path(tempfile.mkdtemp(prefix="ftpgcs-px4-"))
     try:
         for n in range(m):
+            # Its own directory: PX4 keeps its parameters and its mission store (dataman)
+            # in the cwd, and two instances in one directory overwrite each other's missions.
+            cwd = work / f"vehicle-{n + 1}"
+            cwd.mkdir()
             env = dict(
                 os.environ,
                 PX4_SIM_MODEL="sihsim_quadx",
@@ -165,8 +177,9 @@ def px4_fleet() -> Iterator[Fleet]:
             fleet.processes.append(
                 subprocess.Popen(
                     [binary, "-i", str(n), "-d", str(etc)],
-                    cwd=work,
+                    cwd=cwd,
                     env=env,
+                    stdin=subprocess.DEVNULL,
                     stdout=subprocess.DEVNULL,
                     stderr=subprocess.DEVNULL,
                 )

@@ -15,7 +15,7 @@ import pytest
 from ftpgcs.formats.waypoints import read_waypoints
 from ftpgcs.mission import Firmware, MavCmd
 from ftpgcs.scenario import load_scenario
-from sitl_tests.conftest import SCENARIO, Fleet
+from sitl_tests.conftest import SCENARIO, TRANSIT, Fleet
 
 
 def ftpgcs(*args: str, timeout_s: float) -> subprocess.CompletedProcess[str]:
@@ -31,13 +31,13 @@ def _csv(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def fly_and_check(fleet: Fleet, tmp_path: Path) -> None:
+def fly_and_check(fleet: Fleet, tmp_path: Path, scenario_path: Path = SCENARIO) -> None:
     out = tmp_path / "plan"
     log = tmp_path / "flight"
     uploads = [part for url in fleet.urls for part in ("--upload", url)]
     run = ftpgcs(
         "plan",
-        str(SCENARIO),
+        str(scenario_path),
         "--out",
         str(out),
         "--firmware",
@@ -104,10 +104,12 @@ def test_simulated_fleet(simulated_fleet: Fleet, tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_ardupilot_sitl(ardupilot_fleet: Fleet, tmp_path: Path) -> None:
-    fly_and_check(ardupilot_fleet, tmp_path)
+@pytest.mark.parametrize("field", [SCENARIO, TRANSIT], ids=["hovers", "transit"])
+def test_ardupilot_sitl(ardupilot_fleet: Fleet, tmp_path: Path, field: Path) -> None:
+    fly_and_check(ardupilot_fleet, tmp_path, field)
 
 
 @pytest.mark.slow
-def test_px4_sitl(px4_fleet: Fleet, tmp_path: Path) -> None:
-    fly_and_check(px4_fleet, tmp_path)
+@pytest.mark.parametrize("field", [SCENARIO, TRANSIT], ids=["hovers", "transit"])
+def test_px4_sitl(px4_fleet: Fleet, tmp_path: Path, field: Path) -> None:
+    fly_and_check(px4_fleet, tmp_path, field)

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
+from ftpgcs.planning.plan import FlightPlan
 from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
+from ftpgcs.planning.solve import plan
 
 # Locally every run draws new examples (that is how they find bugs); in CI the draws are fixed,
 # so a submission never fails on an example nobody has seen.
@@ -63,3 +65,11 @@ def small_problem() -> Problem:
     """Five sensors around the base, Fig. 7's radio and fleet, three copters."""
     xy = [(300.0, 100.0), (600.0, 450.0), (200.0, 700.0), (-400.0, 300.0), (-250.0, -500.0)]
     return make_problem(xy, [1.5, 2.0, 40.0, 2.5, 3.0], vehicles=3)
+
+
+ROBUST_ERROR_M = 2.5  # both firmwares' default position error
+
+
+def robust_plan(problem: Problem, algorithm: str = "ftpm") -> FlightPlan:
+    """A plan for missions: made with the default robustness margin, as ``ftpgcs plan`` does."""
+    return plan(problem.with_position_error(ROBUST_ERROR_M), algorithm)

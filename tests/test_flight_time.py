@@ -6,18 +6,13 @@ from pathlib import Path
 
 import pytest
 
+from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import ScenarioError
 from ftpgcs.mission import Firmware, build_missions
-from ftpgcs.planning.flight_time import (
-    ARDUPILOT_DEFAULTS,
-    PX4_DEFAULTS,
-    expected_time_s,
-    params_for,
-    profile_time_s,
-)
+from ftpgcs.planning.flight_time import expected_time_s, profile_time_s
 from ftpgcs.planning.plan import Leg, LegKind
-from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import load_scenario
+from tests.conftest import robust_plan
 
 DATA = Path(__file__).parent / "data"
 
@@ -43,7 +38,7 @@ def _mission_legs() -> list[Leg]:
 
 
 def test_ardupilot_follows_the_missions_vertical_speed_and_lands_slowly_at_the_end() -> None:
-    got = expected_time_s(_mission_legs(), ARDUPILOT_DEFAULTS, 10.0, 2.0)
+    got = expected_time_s(_mission_legs(), autopilot("ardupilot").defaults, 10.0, 2.0)
     takeoff = 60 / 2 + 2 / 1  # v/a = 2 s of ramps at 1 m/s^2
     transit = 1000 / 10 + 10 / 2.5
     dive = climb = 40 / 2 + 2 / 1
@@ -52,7 +47,7 @@ def test_ardupilot_follows_the_missions_vertical_speed_and_lands_slowly_at_the_e
 
 
 def test_px4_climbs_and_descends_at_its_own_speeds() -> None:
-    got = expected_time_s(_mission_legs(), PX4_DEFAULTS, 10.0, 2.0)
+    got = expected_time_s(_mission_legs(), autopilot("px4").defaults, 10.0, 2.0)
     takeoff = 60 / 1.5 + 1.5 / 3
     transit = 1000 / 10 + 10 / 3
     dive = 40 / 1.5 + 1.5 / 3
@@ -64,7 +59,7 @@ def test_px4_climbs_and_descends_at_its_own_speeds() -> None:
 def test_the_expected_time_exceeds_the_paper_model_by_the_stops(tmp_path: Path) -> None:
     scenario = load_scenario(DATA / "small.toml")
     p = scenario.problem
-    built = build_missions(plan(p), p, scenario.frame, Firmware.ARDUPILOT)
+    built = build_missions(robust_plan(p), p, scenario.frame, Firmware.ARDUPILOT)
     for model_s, expected in zip(built.mission_time_s, built.expected_time_s, strict=True):
         # Every stop costs v/a of ramps (4 s at 10 m/s and 2.5 m/s^2), the landing more.
         assert model_s + 10 < expected < model_s * 1.3
@@ -81,7 +76,7 @@ def test_a_scenario_may_override_the_autopilot_defaults(tmp_path: Path) -> None:
     )
     scenario = load_scenario(path)
     assert scenario.autopilot == {"horizontal_accel_m_s2": 1.0, "land_speed_m_s": 0.3}
-    params = params_for("ardupilot", dict(scenario.autopilot))
+    params = autopilot("ardupilot").params(dict(scenario.autopilot))
     assert params.horizontal_accel_m_s2 == 1.0 and params.vertical_accel_m_s2 == 1.0
     path.write_text(head + "[autopilot]\nland_speed = 0.3\n\n[[sensors]]" + tail)
     with pytest.raises(ScenarioError, match=r"autopilot\.land_speed"):

@@ -27,9 +27,9 @@ from ftpgcs.errors import MissionTransferError
 from ftpgcs.link.connection import Connection, LinkUrl, VehicleLink
 from ftpgcs.link.mission_protocol import TransferResult, put_mission
 from ftpgcs.mission import Firmware, MissionItem, build_missions
-from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import load_scenario
 from ftpgcs.sim.relay import DirectionStats, UdpRelay, free_udp_port
+from tests.conftest import robust_plan
 
 DATA = Path(__file__).parent / "data"
 FIRMWARE = Firmware.ARDUPILOT  # items with a home at seq 0; MAVSDK stores them as sent
@@ -70,7 +70,7 @@ def missions() -> list[tuple[MissionItem, ...]]:
         fleet=replace(problem.fleet, vehicles=3),
         sensors=tuple(replace(s, data=s.data * 200) for s in problem.sensors),
     )
-    built = build_missions(plan(problem), problem, scenario.frame, FIRMWARE).missions
+    built = build_missions(robust_plan(problem), problem, scenario.frame, FIRMWARE).missions
     assert len(built) == 3 and all(19 in {i.command for i in m.items} for m in built)
     return [m.items for m in built]
 

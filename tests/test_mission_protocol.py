@@ -23,8 +23,8 @@ from ftpgcs.link.mission_protocol import (
 )
 from ftpgcs.link.transport import mavlink
 from ftpgcs.mission import Firmware, MissionItem, build_missions
-from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import load_scenario
+from tests.conftest import robust_plan
 from tests.fakes import AfterDone, FakeClock, FakeLink, FakeVehicle, corrupt
 
 DATA = Path(__file__).parent / "data"
@@ -37,7 +37,7 @@ def small_missions(firmware: Firmware) -> list[tuple[MissionItem, ...]]:
     problem = replace(
         problem, sensors=tuple(replace(s, data=s.data * 200) for s in problem.sensors)
     )
-    built = build_missions(plan(problem), problem, scenario.frame, firmware)
+    built = build_missions(robust_plan(problem), problem, scenario.frame, firmware)
     return [m.items for m in built.missions]
 
 
@@ -355,9 +355,11 @@ def test_differences_allows_the_firmwares_rewrites() -> None:
     ],
 )
 def test_differences_names_the_item_and_field(change: dict[str, Any], expected: str) -> None:
+    # PX4 keeps every one of these fields of a loiter (ArduPilot drops param4's value and
+    # autocontinue: see test_autopilots).
     sent = [*simple(3), MissionItem(3, 3, 19, param1=7.0, x=12, y=22, z=13.5)]
     read = [*sent[:3], replace(sent[3], **change)]
-    assert differences(sent, read, Firmware.ARDUPILOT) == [expected]
+    assert differences(sent, read, Firmware.PX4) == [expected]
 
 
 def test_differences_counts() -> None:

@@ -22,8 +22,8 @@ from ftpgcs.mission import (
 )
 from ftpgcs.planning.plan import LegKind
 from ftpgcs.planning.problem import Problem, Sensor
-from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import Scenario, load_scenario
+from tests.conftest import robust_plan
 from tests.peers import (
     MAV_AUTOPILOT_ARDUPILOTMEGA,
     mavsdk_qgc_plan,
@@ -52,7 +52,7 @@ def heavy(small: Scenario) -> Scenario:
 def test_missions_as_written_collect_everything_in_plan_time(request, which, firmware) -> None:
     scenario: Scenario = request.getfixturevalue(which)
     p = scenario.problem
-    fp = plan(p)
+    fp = robust_plan(p)
     fleet_missions = build_missions(fp, p, scenario.frame, firmware)
     result = fleet_missions.evaluation
     assert result.all_collected and result.violations == ()
@@ -61,17 +61,20 @@ def test_missions_as_written_collect_everything_in_plan_time(request, which, fir
         # PX4 the hovers are also sized for its 3 m/s climb (the mission cannot slow it to
         # the plan's 2 m/s), which gathers less on the way up: the hover makes up for it.
         hovers = sum(1 for leg in vehicle.legs if leg.kind is LegKind.HOVER)
+        # A corner cut by the acceptance radius (2 m) flies up to 2 x 2 m less inside a
+        # disk: at most that much flight time, at the hover's rate or better, is made up.
+        high_cut = hovers * 2 * 2.0 / p.fleet.horizontal_speed_m_s
         if firmware is Firmware.ARDUPILOT:
             high = vehicle.predicted_time_s + hovers * 1.0
         else:
             climbs = sum(leg.vertical_m for leg in vehicle.legs if leg.kind is LegKind.CLIMB)
             high = vehicle.predicted_time_s + hovers * 0.1 + climbs / p.fleet.vertical_speed_m_s
-        assert vehicle.predicted_time_s - 0.05 <= mission_s <= high
+        assert vehicle.predicted_time_s - 0.05 <= mission_s <= high + high_cut
 
 
 def test_ardupilot_items_follow_the_field_notes(heavy: Scenario) -> None:
     p = heavy.problem
-    missions = build_missions(plan(p), p, heavy.frame, Firmware.ARDUPILOT).missions
+    missions = build_missions(robust_plan(p), p, heavy.frame, Firmware.ARDUPILOT).missions
     h = p.fleet.cruise_alt_m
     for mission in missions:
         items = mission.items
@@ -108,7 +111,7 @@ def test_ardupilot_items_follow_the_field_notes(heavy: Scenario) -> None:
 
 def test_px4_has_no_home_item_and_only_a_ground_speed(heavy: Scenario) -> None:
     p = heavy.problem
-    missions = build_missions(plan(p), p, heavy.frame, Firmware.PX4).missions
+    missions = build_missions(robust_plan(p), p, heavy.frame, Firmware.PX4).missions
     for mission in missions:
         assert mission.items[0].command == MavCmd.DO_CHANGE_SPEED
         assert [i.param1 for i in mission.items if i.command == MavCmd.DO_CHANGE_SPEED] == [1]
@@ -117,14 +120,14 @@ def test_px4_has_no_home_item_and_only_a_ground_speed(heavy: Scenario) -> None:
 
 def test_no_dives_where_the_hover_is_at_cruise_altitude(small: Scenario) -> None:
     p = small.problem
-    for mission in build_missions(plan(p), p, small.frame, Firmware.ARDUPILOT).missions:
+    for mission in build_missions(robust_plan(p), p, small.frame, Firmware.ARDUPILOT).missions:
         flying = [i for i in mission.items if i.command in (16, 19) and not i.is_home]
         assert all(i.z == pytest.approx(60.0) for i in flying)
 
 
 def test_waypoints_file_is_the_strict_form(small: Scenario, tmp_path: Path) -> None:
     p = small.problem
-    mission = build_missions(plan(p), p, small.frame).missions[0]
+    mission = build_missions(robust_plan(p), p, small.frame).missions[0]
     path = tmp_path / "v.waypoints"
     write_waypoints(path, mission)
     raw = path.read_bytes()
@@ -142,7 +145,7 @@ def test_waypoints_file_is_the_strict_form(small: Scenario, tmp_path: Path) -> N
 @pytest.mark.parametrize("firmware", list(Firmware))
 def test_real_parsers_read_our_waypoints_as_written(heavy: Scenario, tmp_path, firmware) -> None:
     p = heavy.problem
-    for mission in build_missions(plan(p), p, heavy.frame, firmware).missions:
+    for mission in build_missions(robust_plan(p), p, heavy.frame, firmware).missions:
         path = tmp_path / f"vehicle-{mission.vehicle}.waypoints"
         write_waypoints(path, mission)
         ours = [mission.home_item, *mission.flight_items]
@@ -165,7 +168,7 @@ def test_real_parsers_read_our_waypoints_as_written(heavy: Scenario, tmp_path, f
 def test_mavsdk_for_an_ardupilot_target_adds_its_second_home(small: Scenario, tmp_path) -> None:
     # The field notes' warning, checked: MAVSDK's WPL importer prepends a copy of line 0.
     p = small.problem
-    mission = build_missions(plan(p), p, small.frame).missions[0]
+    mission = build_missions(robust_plan(p), p, small.frame).missions[0]
     path = tmp_path / "v.waypoints"
     write_waypoints(path, mission)
     peer = mavsdk_waypoints(path, MAV_AUTOPILOT_ARDUPILOTMEGA)
@@ -178,7 +181,7 @@ def test_mavsdk_for_an_ardupilot_target_adds_its_second_home(small: Scenario, tm
 @pytest.mark.parametrize("firmware", list(Firmware))
 def test_mavsdk_reads_our_plan_files_as_written(heavy: Scenario, tmp_path, firmware) -> None:
     p = heavy.problem
-    for mission in build_missions(plan(p), p, heavy.frame, firmware).missions:
+    for mission in build_missions(robust_plan(p), p, heavy.frame, firmware).missions:
         path = tmp_path / f"vehicle-{mission.vehicle}.plan"
         write_qgc_plan(path, mission)
         peer = mavsdk_qgc_plan(path)
@@ -198,7 +201,7 @@ def test_mavsdk_reads_our_plan_files_as_written(heavy: Scenario, tmp_path, firmw
 @pytest.mark.parametrize("firmware", list(Firmware))
 def test_files_read_back_pass_the_evaluator(heavy: Scenario, tmp_path, firmware) -> None:
     p = heavy.problem
-    built = build_missions(plan(p), p, heavy.frame, firmware)
+    built = build_missions(robust_plan(p), p, heavy.frame, firmware)
     from_waypoints, from_plan = [], []
     for mission in built.missions:
         wp = tmp_path / f"vehicle-{mission.vehicle}.waypoints"
@@ -221,7 +224,7 @@ def test_files_read_back_pass_the_evaluator(heavy: Scenario, tmp_path, firmware)
 
 def test_a_hover_shorter_than_a_second_becomes_one_on_ardupilot(small: Scenario) -> None:
     p = small.problem
-    fp = plan(p)
+    fp = robust_plan(p)
     planned = [leg.hover_s for v in fp.vehicles for leg in v.legs if leg.kind is LegKind.HOVER]
     assert planned and all(0 < s < 1 for s in planned if s > 0)
     missions = build_missions(fp, p, small.frame, Firmware.ARDUPILOT).missions
@@ -265,7 +268,7 @@ def test_lat_lon_round_to_the_nearest_1e7_degree() -> None:
 
 def test_mission_files_are_golden(small: Scenario) -> None:
     p = small.problem
-    missions = build_missions(plan(p), p, small.frame, Firmware.ARDUPILOT).missions
+    missions = build_missions(robust_plan(p), p, small.frame, Firmware.ARDUPILOT).missions
     for mission in missions:
         for suffix, text in (
             ("waypoints", waypoints_text(mission)),

@@ -23,10 +23,10 @@ from ftpgcs.link.fleet import wait_heartbeat
 from ftpgcs.link.mission_protocol import download, put_mission
 from ftpgcs.link.transport import Message, encoder
 from ftpgcs.mission import Firmware, FleetMissions, MissionItem, build_missions
-from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import Scenario, load_scenario
 from ftpgcs.sim.fleet import SimFleet, free_udp_port, run_sim
 from ftpgcs.sim.kinematics import FlightParams, Item, Tangent, fly_mission
+from tests.conftest import robust_plan
 
 DATA = Path(__file__).parent / "data"
 SPEEDUP = 50.0
@@ -40,7 +40,7 @@ def scenario() -> Scenario:
 
 @pytest.fixture(scope="module")
 def missions(scenario: Scenario) -> dict[Firmware, FleetMissions]:
-    result = plan(scenario.problem)
+    result = robust_plan(scenario.problem)
     return {fw: build_missions(result, scenario.problem, scenario.frame, fw) for fw in Firmware}
 
 

@@ -8,6 +8,8 @@ import itertools
 import json
 import math
 import os
+import re
+import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -33,7 +35,7 @@ from ftpgcs.telemetry.state import (
     VehicleState,
     mode_name,
 )
-from ftpgcs.telemetry.view import LiveView, render
+from ftpgcs.telemetry.view import STATUS_SHOWN_S, LiveView, render, status_line
 
 DATA = Path(__file__).parent / "data"
 ARDU = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
@@ -70,6 +72,40 @@ def ardu(ardu_dir: Path) -> PlannedFleet:
 @pytest.fixture(scope="module")
 def px4(px4_dir: Path) -> PlannedFleet:
     return load_plan(px4_dir)
+
+
+def _rewrite_times(src: Path, dst: Path, expected: bool) -> Path:
+    """A copy of the plan in ``src`` whose plan.json says the firmware flies each mission in
+    the time the synthetic Flyer takes (its mission_time_s), the paper model 12 % faster
+    than that: flown time matches the expected one and not the paper model's, as in a real
+    flight. ``expected`` False: an older plan.json, without expected_flight_time_s."""
+    shutil.copytree(src, dst)
+    doc = json.loads((dst / "plan.json").read_text())
+    for v in doc["vehicles"]:
+        flown_like = v["mission_time_s"]
+        v["mission_time_s"] = round(0.88 * flown_like, 3)
+        if expected:
+            v["expected_flight_time_s"] = flown_like
+        else:
+            del v["expected_flight_time_s"]
+    (dst / "plan.json").write_text(json.dumps(doc, indent=1))
+    return dst
+
+
+@pytest.fixture(scope="module")
+def flown_like_dir(ardu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _rewrite_times(ardu_dir, tmp_path_factory.mktemp("like") / "plan", expected=True)
+
+
+@pytest.fixture(scope="module")
+def old_plan_dir(ardu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _rewrite_times(ardu_dir, tmp_path_factory.mktemp("old") / "plan", expected=False)
+
+
+def _plan_times(plan_dir: Path) -> list[tuple[float | None, float]]:
+    """Per vehicle (expected_flight_time_s or None, mission_time_s) as plan.json gives them."""
+    doc = json.loads((plan_dir / "plan.json").read_text())
+    return [(v.get("expected_flight_time_s"), v["mission_time_s"]) for v in doc["vehicles"]]
 
 
 def _state(plan: PlannedFleet, vehicle: int = 1, sysid: int | None = None) -> VehicleState:
@@ -735,18 +771,69 @@ def test_render_shows_each_vehicle_and_the_fleet(ardu: PlannedFleet) -> None:
     stream = flight(ardu, 1)
     for t, message in stream[: len(stream) // 2]:
         one.handle(message, t)
-    one.handle(heard(encoder.statustext_encode(6, b"Reached command #5", 0, 0), 1), 100.0)
     now = stream[len(stream) // 2][0]
-    text = render([one.snapshot(now), two.snapshot(now)], ardu)
+    one.handle(heard(encoder.statustext_encode(6, b"Reached command #5", 0, 0), 1), now)
+    text = render([one.snapshot(now), two.snapshot(now)], ardu, now_s=now)
     lines = text.splitlines()
     assert lines[0].split()[:4] == ["veh", "sysid", "mode", "armed"]
+    assert "flown/expected" in lines[0] and "paper model" in lines[0]
     row = lines[1].split()
     assert row[:4] == ["1", "1", "AUTO", "yes"]
     assert f"/{len(ardu.vehicles[0].flight_items)}" in row[4]
+    # Flown time over the expected flight time, then the paper model's time.
+    planned = ardu.vehicles[0]
+    assert planned.expected_time_s is not None
+    times = [f"{one.flown_s(now):.0f}/{planned.expected_time_s:.0f}", "s"]
+    assert row[6:10] == [*times, f"{planned.planned_time_s:.0f}", "s"]
     assert "Reached command #5" in lines[1]
     assert "never heard" in lines[2]
     assert lines[3].startswith("fleet: ") and "0/2 vehicles landed" in lines[3]
-    assert render([one.snapshot(now), two.snapshot(now)], ardu) == text
+    assert render([one.snapshot(now), two.snapshot(now)], ardu, now_s=now) == text
+
+
+def test_a_status_text_is_shown_for_a_while_then_dropped(ardu: PlannedFleet) -> None:
+    state = _state(ardu)
+    state.handle(heard(heartbeat(ARDU, 4, armed=True), 1), 0.0)
+    state.handle(heard(encoder.statustext_encode(6, b"Arming motors", 0, 0), 1), 5.0)
+
+    def shown(now: float) -> tuple[bool, bool]:
+        snap = state.snapshot(now)
+        in_table = "Arming motors" in render([snap], ardu, now_s=now).splitlines()[1]
+        in_line = "| Arming motors" in status_line(snap, ardu, now_s=now)
+        return in_table, in_line
+
+    assert shown(5.0) == shown(5.0 + STATUS_SHOWN_S - 0.1) == (True, True)
+    assert shown(5.0 + STATUS_SHOWN_S + 0.1) == shown(300.0) == (False, False)
+    # A newer text takes its place at once; the state keeps both (as the logs do).
+    state.handle(heard(encoder.statustext_encode(6, b"Mission: 1 Takeoff", 0, 0), 1), 8.0)
+    line = status_line(state.snapshot(9.0), ardu, now_s=9.0)
+    assert line.endswith("| Mission: 1 Takeoff") and "Arming" not in line
+    assert [s.text for s in state.status] == ["Arming motors", "Mission: 1 Takeoff"]
+
+
+def test_the_live_view_drops_the_arming_text_after_take_off(
+    ardu: PlannedFleet, tmp_path: Path
+) -> None:
+    """Through the monitor's loop, into a pipe: "Arming motors" on the lines of the first
+    seconds only, not on every line of the flight; the log keeps it."""
+    stream = flight(ardu, 1)
+    armed_at = next(t for t, m in stream if m.get_type() == "HEARTBEAT" and m.base_mode & 128)
+    arming = heard(encoder.statustext_encode(6, b"Arming motors", 0, 0), 1)
+    stream = _merged(stream, [(armed_at, arming)], flight(ardu, 2))
+    monitor, _, out = _looping(ardu, tmp_path / "log", stream)
+    summary = monitor.run(timeout_s=10_000, view=True)
+    assert summary.all_landed
+    lines = [x for x in out.getvalue().splitlines() if x.startswith("vehicle 1: ")]
+    with_text = [k for k, x in enumerate(lines) if x.endswith("| Arming motors")]
+    # Shown at once (a new text is worth a line), then on the lines of the next 10 s only:
+    # the take-off's and at most one of the every-10-s lines.
+    assert with_text and with_text == list(range(with_text[0], with_text[0] + len(with_text)))
+    assert len(with_text) <= 3 and len(lines) > 30
+    assert not any("Arming motors" in x for x in lines[with_text[-1] + 1 :])
+    logged = [
+        json.loads(x) for x in (tmp_path / "log" / "vehicle-1.jsonl").read_text().splitlines()
+    ]
+    assert [x["fields"]["text"] for x in logged if x["type"] == "STATUSTEXT"] == ["Arming motors"]
 
 
 def test_live_view_redraws_on_a_tty_and_prints_changes_into_a_pipe(ardu: PlannedFleet) -> None:
@@ -764,6 +851,141 @@ def test_live_view_redraws_on_a_tty_and_prints_changes_into_a_pipe(ardu: Planned
     printed = [line for line in pipe.getvalue().splitlines() if line.startswith("vehicle 1")]
     # Once at the start, then once per change of phase, mode or armed: not per message.
     assert len(phases) <= len(printed) <= 2 * len(phases) + 2
+
+
+# --- Flown time against the expected flight time ------------------------------------------------
+
+
+def test_summary_and_live_view_compare_flown_time_with_the_expected_flight_time(
+    flown_like_dir: Path, tmp_path: Path
+) -> None:
+    plan = load_plan(flown_like_dir)
+    stream = _merged(flight(plan, 1), flight(plan, 2))
+    monitor, _, out = _looping(plan, tmp_path / "log", stream)
+    summary = monitor.run(timeout_s=10_000, view=True)
+    text = out.getvalue()
+    saved = json.loads((tmp_path / "log" / "summary.json").read_text())
+    for k, (v, (expected, paper)) in enumerate(
+        zip(summary.vehicles, _plan_times(flown_like_dir), strict=True), start=1
+    ):
+        assert expected is not None and v.landed
+        # The flight matched the firmware's expected time; the paper model is 12 % shorter.
+        assert 0.98 < v.flown_s / expected < 1.02 and v.flown_s / paper > 1.1
+        assert (v.expected_s, v.planned_s) == (expected, paper)
+        assert (
+            f"vehicle {k} (sysid {k}): landed; flown {v.flown_s:.1f} s, "
+            f"{v.flown_s / expected:.0%} of expected {expected:.1f} s "
+            f"(paper model {paper:.1f} s); items"
+        ) in text
+        # The live lines: flown against the expected time while flying, the ratio once down.
+        assert f" s of {expected:.0f} s expected (paper model {paper:.0f} s)" in text
+        assert (
+            f"flown {v.flown_s:.0f} s, {v.flown_s / expected:.0%} of expected {expected:.0f} s "
+            f"(paper model {paper:.0f} s)"
+        ) in text
+        assert saved["vehicles"][k - 1]["expected_s"] == expected
+        assert saved["vehicles"][k - 1]["planned_s"] == paper
+    assert "of plan" not in text and "planned" not in text
+
+
+def test_report_compares_flown_time_with_the_expected_flight_time(
+    flown_like_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = load_plan(flown_like_dir)
+    stream = _merged(flight(plan, 1), flight(plan, 2))
+    _fly_monitor(plan, flown_like_dir, tmp_path / "log", stream).finish()
+    code, out, _ = _report(tmp_path / "log", capsys)
+    assert code == 0
+    doc = json.loads((tmp_path / "log" / "report.json").read_text())
+    for k, (v, (expected, paper)) in enumerate(
+        zip(doc["vehicles"], _plan_times(flown_like_dir), strict=True), start=1
+    ):
+        flown = v["flown_s"]
+        assert (v["expected_s"], v["paper_model_s"], v["planned_s"]) == (expected, paper, paper)
+        assert v["compared_with"] == "expected"
+        assert v["flown_over_expected"] == pytest.approx(flown / expected, rel=1e-12)
+        assert v["flown_over_paper_model"] == pytest.approx(flown / paper, rel=1e-12)
+        assert 0.98 < v["flown_over_expected"] < 1.02
+        row = f"{k:>7}  {flown:>9.1f}  {expected:>10.1f}  {paper:>13.1f}  "
+        assert row + f"{flown / expected:.1%} of expected " in out
+    header = out.splitlines()[1].split()
+    assert header[:5] == ["vehicle", "flown_s", "expected_s", "paper_model_s", "flown"]
+    assert "planned" not in out and "no expected flight time" not in out
+
+
+def test_a_plan_without_expected_times_is_compared_with_the_paper_model(
+    old_plan_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = load_plan(old_plan_dir)
+    assert all(v.expected_time_s is None for v in plan.vehicles)
+    stream = _merged(flight(plan, 1), flight(plan, 2))
+    monitor, clock, out = _looping(plan, tmp_path / "log", stream)
+    summary = monitor.run(timeout_s=10_000, view=True)
+    text = out.getvalue()
+    shown = [x for x in text.splitlines() if not x.startswith("log: ")]
+    assert not any("expected" in x.replace("no expected flight time", "") for x in shown)
+    header = render(monitor.snapshots(), plan, now_s=clock.t).splitlines()[0]
+    assert "flown/paper model" in header and "flown/expected" not in header
+    times = _plan_times(old_plan_dir)
+    for k, (v, (_, paper)) in enumerate(zip(summary.vehicles, times, strict=True), start=1):
+        assert (
+            f"vehicle {k} (sysid {k}): landed; flown {v.flown_s:.1f} s, "
+            f"{v.flown_s / paper:.0%} of paper model {paper:.1f} s "
+            "(plan.json gives no expected flight time); items"
+        ) in text
+
+    _fly_monitor(plan, old_plan_dir, tmp_path / "log2", stream).finish()
+    code, report, _ = _report(tmp_path / "log2", capsys)
+    assert code == 0
+    doc = json.loads((tmp_path / "log2" / "report.json").read_text())
+    for k, (v, (_, paper)) in enumerate(zip(doc["vehicles"], times, strict=True), start=1):
+        assert (v["expected_s"], v["flown_over_expected"]) == (None, None)
+        assert (v["compared_with"], v["paper_model_s"]) == ("paper model", paper)
+        row = f"{k:>7}  {v['flown_s']:>9.1f}  {'-':>10}  {paper:>13.1f}  "
+        assert row + f"{v['flown_s'] / paper:.1%} of paper model" in report
+    assert "vehicle 1, 2: plan.json gives no expected flight time" in report
+
+
+def test_a_plan_json_time_that_is_not_a_number_is_refused(
+    flown_like_dir: Path, tmp_path: Path
+) -> None:
+    from ftpgcs.errors import InputError
+
+    bad = tmp_path / "plan"
+    shutil.copytree(flown_like_dir, bad)
+    doc = json.loads((bad / "plan.json").read_text())
+    doc["vehicles"][1]["expected_flight_time_s"] = "soon"
+    (bad / "plan.json").write_text(json.dumps(doc))
+    with pytest.raises(InputError, match="vehicle 2: expected_flight_time_s 'soon' is not a time"):
+        load_plan(bad)
+
+
+def test_demo_prints_the_closing_summary_once_against_the_expected_time(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The whole demo on the small field, simulated at 100x: a few seconds."""
+    out_dir = tmp_path / "demo"
+    args = ["demo", str(DATA / "small.toml"), "--out", str(out_dir), "--speedup", "100"]
+    assert cli_main(args) == 0
+    out = capsys.readouterr().out
+    assert out.count("monitor ended after") == 1
+    assert out.count("sensors collected: all 4") == 1
+    assert out.count(f"log: {out_dir / 'flight'}") == 1
+    times = _plan_times(out_dir / "plan")
+    for k, (expected, paper) in enumerate(times, start=1):
+        assert expected is not None
+        lines = [x for x in out.splitlines() if x.startswith(f"vehicle {k} (sysid {k}): ")]
+        assert len(lines) == 1, lines
+        found = re.search(
+            r"landed; flown ([\d.]+) s, (\d+)% of expected ([\d.]+) s \(paper model ([\d.]+) s\)",
+            lines[0],
+        )
+        assert found, lines[0]
+        flown, percent = float(found[1]), int(found[2])
+        assert (float(found[3]), float(found[4])) == (round(expected, 1), round(paper, 1))
+        # The simulator flies as the firmware does: within a few % of the expected time.
+        assert percent == round(100 * flown / expected) and 97 <= percent <= 103
+    assert "of plan" not in out
 
 
 # --- The report ----------------------------------------------------------------------------------

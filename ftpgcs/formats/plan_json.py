@@ -48,6 +48,7 @@ def plan_to_json(
         "min_time_s": round(plan.min_time_s, 6),
         "lower_bound_s": round(plan.lower_bound_s, 6),
         "paper_lower_bound_s": round(plan.paper_lower_bound_s, 6),
+        "position_error_m": plan.position_error_m,
         "notes": list(plan.notes),
         "vehicles": [
             {
@@ -87,6 +88,25 @@ def plan_to_json(
             # ... and as it flies it: braking at stops, its own take-off and landing.
             entry["expected_flight_time_s"] = float(expected_s)
             entry["mission_items"] = len(mission.items)
+        params = missions.params
+        robust = missions.robust
+        doc["robustness"] = {
+            "model": (
+                "every sensor's data is collected with every data-collection disk shrunk by "
+                "position_error_m and every waypoint passed without stopping cut by a chord "
+                "from acceptance_radius_m before it to acceptance_radius_m after it"
+            ),
+            "position_error_m": params.position_error_m,
+            "acceptance_radius_m": params.acceptance_radius_m,
+            "all_collected": robust.all_collected,
+            "least_collected_fraction": round(float(robust.fraction.min()), 6),
+        }
+        doc["times"] = {
+            "predicted_time_s": "the plan in the paper's model (constant speeds)",
+            "mission_time_s": "the mission as written and stored, in the paper's model",
+            "expected_flight_time_s": "the mission as the firmware flies it (compare flights "
+            "with this)",
+        }
     return doc
 
 
@@ -132,6 +152,7 @@ def read_plan(path: Path, problem: Problem) -> FlightPlan:
             float(doc["lower_bound_s"]),
             float(doc["paper_lower_bound_s"]),
             tuple(str(n) for n in doc.get("notes", [])),
+            float(doc.get("position_error_m", 0.0)),
         )
     except (KeyError, TypeError, ValueError) as error:
         raise InputError(f"{path}: malformed plan.json: {error!r}") from None

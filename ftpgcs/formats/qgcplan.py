@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from ftpgcs.autopilots import autopilot, by_mav_autopilot
 from ftpgcs.errors import InputError
 from ftpgcs.formats.atomic import write_text
 from ftpgcs.mission import (
@@ -25,7 +26,6 @@ from ftpgcs.mission import (
     mission_from_items,
 )
 
-FIRMWARE_TYPE = {Firmware.ARDUPILOT: 3, Firmware.PX4: 12}  # MAV_AUTOPILOT
 VEHICLE_TYPE_QUADROTOR = 2
 _ALTITUDE_MODE = {int(MavFrame.GLOBAL_RELATIVE_ALT): 1, int(MavFrame.GLOBAL): 2}
 # QGroundControl's own defaults, shown where a mission read back does not say its speeds.
@@ -66,7 +66,7 @@ def plan_document(mission: Mission) -> dict[str, Any]:
         "groundStation": "ftpgcs",
         "mission": {
             "version": 2,
-            "firmwareType": FIRMWARE_TYPE[mission.firmware],
+            "firmwareType": autopilot(mission.firmware).mav_autopilot,
             "vehicleType": VEHICLE_TYPE_QUADROTOR,
             "cruiseSpeed": speed,
             "hoverSpeed": speed,
@@ -94,7 +94,7 @@ def write_qgc_plan(path: Path, mission: Mission) -> None:
 
 
 def read_qgc_plan(path: Path, vehicle: int = 1, firmware: Firmware | None = None) -> Mission:
-    """Read a .plan; the firmware comes from its firmwareType (3 ArduPilot, else PX4)."""
+    """Read a .plan; the firmware comes from its firmwareType (3 ArduPilot, 12 or other PX4)."""
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as error:
@@ -106,7 +106,8 @@ def read_qgc_plan(path: Path, vehicle: int = 1, firmware: Firmware | None = None
             raise InputError(f"{path}: not a QGroundControl plan (fileType is not 'Plan')")
         mission = doc["mission"]
         if firmware is None:
-            firmware = Firmware.ARDUPILOT if mission.get("firmwareType") == 3 else Firmware.PX4
+            known = by_mav_autopilot(mission.get("firmwareType", 12))
+            firmware = known.firmware if known else Firmware.PX4
         lat, lon, alt = (float(v) for v in mission["plannedHomePosition"])
         home = MissionItem(
             0, MavFrame.GLOBAL, MavCmd.NAV_WAYPOINT, 1, 1, x=deg_e7(lat), y=deg_e7(lon), z=alt

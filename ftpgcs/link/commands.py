@@ -4,10 +4,10 @@ COMMAND_LONG is resent (with the confirmation field counting up, as the command 
 asks) when no COMMAND_ACK arrives within ACK_TIMEOUT_S, at most RETRIES times; IN_PROGRESS
 extends the wait. A result other than ACCEPTED is reported by name.
 
-Starting, only ever after a verified upload and only when the user asked for it:
-- ArduCopter: GUIDED, arm (retried while the autopilot refuses it: it lacks a position
-  estimate for the first tens of seconds after boot), take off to the first altitude, AUTO.
-- PX4: arm, then MAV_CMD_MISSION_START.
+Starting, only ever after a verified upload and only when the user asked for it, runs the
+firmware's own sequence (``Autopilot.start_steps``: ArduCopter GUIDED, arm, take off, AUTO;
+PX4 arm, MISSION_START). Arming is retried while the autopilot refuses it (it lacks a
+position estimate for the first tens of seconds after boot).
 """
 
 from __future__ import annotations
@@ -15,7 +15,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from ftpgcs.autopilots import StepKind, autopilot
 from ftpgcs.errors import CommandError
+from ftpgcs.items import Firmware
 from ftpgcs.link.transport import (
     AUTOPILOT_COMPID,
     Clock,
@@ -25,16 +27,11 @@ from ftpgcs.link.transport import (
     encoder,
     mavlink,
 )
-from ftpgcs.mission import Firmware
 
 ACK_TIMEOUT_S = 1.0
 RETRIES = 5
 ARM_PATIENCE_S = 60.0
 ARM_RETRY_S = 2.0
-
-# ArduCopter custom modes (ArduCopter/mode.h).
-COPTER_MODE = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
-COPTER_MODE_NAME = {v: k for k, v in COPTER_MODE.items()}
 
 
 def result_name(code: int) -> str:
@@ -136,31 +133,15 @@ def _drain(link: Link, clock: Clock, seconds: float) -> list[Message]:
     return heard
 
 
-def _set_copter_mode(link: Link, mode: str, clock: Clock) -> None:
-    send_command(
-        link,
-        mavlink.MAV_CMD_DO_SET_MODE,
-        (float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(COPTER_MODE[mode])),
-        clock,
-    )
-
-
 def start_mission(
     link: Link, firmware: Firmware, takeoff_alt_m: float, clock: Clock | None = None
 ) -> None:
     """Arm and start the uploaded mission. Call only after a verified upload."""
     clock = clock or MonotonicClock()
-    if firmware is Firmware.ARDUPILOT:
-        _set_copter_mode(link, "GUIDED", clock)
-        _arm(link, clock)
-        send_command(
-            link,
-            mavlink.MAV_CMD_NAV_TAKEOFF,
-            (0, 0, 0, 0, 0, 0, takeoff_alt_m),
-            clock,
-            done_already=_taking_off,
-        )
-        _set_copter_mode(link, "AUTO", clock)
-    else:
-        _arm(link, clock)
-        send_command(link, mavlink.MAV_CMD_MISSION_START, (0.0, 0.0), clock)
+    for step in autopilot(firmware).start_steps(takeoff_alt_m):
+        if step.kind is StepKind.ARM:
+            _arm(link, clock)
+        elif step.kind is StepKind.TAKEOFF:
+            send_command(link, step.command, step.params, clock, done_already=_taking_off)
+        else:
+            send_command(link, step.command, step.params, clock)

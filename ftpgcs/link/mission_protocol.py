@@ -26,19 +26,21 @@ Download: MISSION_REQUEST_LIST ──► MISSION_COUNT(n) ──► MISSION_REQU
 item ──► MISSION_ITEM_INT(seq) (or the float MISSION_ITEM) ──► our MISSION_ACK(ACCEPTED).
 Each request is repeated after FIRST_REPLY_S (list) or ITEM_REPLY_S (items), RETRIES times.
 
-Verify: every uploaded item is compared with the one read back, within the firmware's
-rounding (float32 params and altitude; frames 3 and 6, 0 and 5 alike; ArduPilot replaces
-seq 0 with its real home). A mismatch is an error, never a warning: ArduPilot uploads are not
-atomic, so a failed one can leave old and new items mixed.
+Verify: every uploaded item is compared with the one read back in the firmware's stored form
+(``Autopilot.differences``: ArduPilot packs an item into 15 bytes and reads back what it kept,
+PX4 reads frames back in their _INT form, both replace what they do not store). A mismatch is
+an error, never a warning: ArduPilot uploads are not atomic, so a failed one can leave old
+and new items mixed.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import MissionTransferError
+from ftpgcs.items import Firmware, MissionItem
 from ftpgcs.link.transport import (
     AUTOPILOT_COMPID,
     GCS_SYSID,
@@ -49,7 +51,6 @@ from ftpgcs.link.transport import (
     encoder,
     mavlink,
 )
-from ftpgcs.mission import POSITIONAL, Firmware, MissionItem
 
 FIRST_REPLY_S = 1.5
 ITEM_REPLY_S = 0.25
@@ -308,49 +309,11 @@ def _from_message(message: Message) -> MissionItem:
     )
 
 
-_ABSOLUTE, _RELATIVE = {0, 5}, {3, 6}
-
-
-def _same_param(a: float, b: float) -> bool:
-    if math.isnan(a) or math.isnan(b):
-        return math.isnan(a) and math.isnan(b)
-    return abs(a - b) <= 1e-4 + 1e-6 * abs(a)
-
-
 def differences(
     sent: Sequence[MissionItem], read: Sequence[MissionItem], firmware: Firmware
 ) -> list[str]:
     """What differs between an uploaded mission and the one read back (empty: the same)."""
-    if len(sent) != len(read):
-        return [f"{len(sent)} items sent, {len(read)} read back"]
-    out = []
-    for a, b in zip(sent, read, strict=True):
-        where = f"item {a.seq}"
-        if firmware is Firmware.ARDUPILOT and a.seq == 0:
-            continue  # ArduPilot's seq 0 is its own home, whatever we sent
-        if a.command != b.command:
-            out.append(f"{where}: command {a.command} read back as {b.command}")
-            continue
-        if a.command in POSITIONAL:
-            if any((a.frame in group) != (b.frame in group) for group in (_ABSOLUTE, _RELATIVE)):
-                out.append(f"{where}: frame {a.frame} read back as {b.frame}")
-            if (a.x, a.y) != (b.x, b.y):
-                out.append(f"{where}: position {a.x},{a.y} read back as {b.x},{b.y}")
-            if abs(a.z - b.z) > 1e-3:
-                out.append(f"{where}: altitude {a.z} read back as {b.z}")
-        for k, (pa, pb) in enumerate(
-            zip(
-                (a.param1, a.param2, a.param3, a.param4),
-                (b.param1, b.param2, b.param3, b.param4),
-                strict=True,
-            ),
-            start=1,
-        ):
-            if not _same_param(pa, pb):
-                out.append(f"{where}: param{k} {pa} read back as {pb}")
-        if a.autocontinue != b.autocontinue:
-            out.append(f"{where}: autocontinue {a.autocontinue} read back as {b.autocontinue}")
-    return out
+    return autopilot(firmware).differences(sent, read)
 
 
 @dataclass(frozen=True)

@@ -95,6 +95,8 @@ def _check_leg(
     problem: Problem, tree: cKDTree, leg: Leg, k: int, j: int, violations: list[str]
 ) -> None:
     fleet = problem.fleet
+    if leg.kind is LegKind.CORNER:
+        return  # how a legal corner is flown: diagonal by nature
     where = f"vehicle {k + 1} leg {j + 1} ({leg.kind})"
     if leg.horizontal_m > 1e-6 and leg.vertical_m > 1e-6:
         violations.append(f"{where} is diagonal: it both climbs and moves")

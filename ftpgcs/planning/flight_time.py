@@ -5,8 +5,8 @@ waypoint where its path turns (all of ours: corners, dives, climbs), takes off a
 its own speeds, and on PX4 climbs and descends at its parameters' speeds (PX4 reads any
 DO_CHANGE_SPEED as its cruise speed, so missions carry only the ground speed). Each leg is a
 trapezoidal speed profile: accelerate at a, cruise at v, brake at a; a leg too short to reach
-v is a triangle. Defaults are the firmware's published parameter defaults; a scenario may
-override them in its optional [autopilot] table.
+v is a triangle. Each firmware's defaults live with the rest of what we know of it, in
+``ftpgcs.autopilots``; a scenario may override them in its optional [autopilot] table.
 """
 
 from __future__ import annotations
@@ -14,15 +14,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
-from enum import StrEnum
 
 from ftpgcs.errors import ScenarioError
 from ftpgcs.planning.plan import Leg, LegKind
-
-
-class Flavour(StrEnum):
-    ARDUPILOT = "ardupilot"
-    PX4 = "px4"
 
 
 @dataclass(frozen=True)
@@ -39,6 +33,10 @@ class AutopilotParams:
     """Below this height the landing slows to land_speed_m_s."""
     land_speed_high_m_s: float | None
     """Above land_alt_low_m; None: the descent speed."""
+    acceptance_radius_m: float
+    """How far from a waypoint it passes on to the next one (the corner it cuts)."""
+    position_error_m: float
+    """How far the vehicle may be from where it thinks it is (GNSS, EKF, frame conventions)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -47,26 +45,19 @@ class AutopilotParams:
                 continue
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ScenarioError(f"must be a number, got {value!r}", field=f"autopilot.{f.name}")
-            if not math.isfinite(value) or value < 0 or (value == 0 and f.name != "land_alt_low_m"):
+            if not math.isfinite(value) or value < 0:
+                raise ScenarioError(f"must be >= 0, got {value!r}", field=f"autopilot.{f.name}")
+            if value == 0 and f.name not in _MAY_BE_ZERO:
                 raise ScenarioError(f"must be > 0, got {value!r}", field=f"autopilot.{f.name}")
 
 
-# ArduCopter: WPNAV_ACCEL 250 cm/s^2, WPNAV_ACCEL_Z 100 cm/s^2, LAND_SPEED 50 cm/s below
-# LAND_ALT_LOW 1000 cm, LAND_SPEED_HIGH 0 (= WPNAV_SPEED_DN). Climb and descent follow the
-# mission's DO_CHANGE_SPEED types 2 and 3.
-ARDUPILOT_DEFAULTS = AutopilotParams(2.5, 1.0, None, None, None, 0.5, 10.0, None)
-# PX4: MPC_ACC_HOR 3, MPC_ACC_DOWN_MAX 3 / MPC_ACC_UP_MAX 4 (the lower taken), MPC_Z_V_AUTO_UP
-# 3, MPC_Z_V_AUTO_DN 1.5, MPC_TKO_SPEED 1.5, MPC_LAND_SPEED 0.7 below MPC_LAND_ALT1 10 m.
-PX4_DEFAULTS = AutopilotParams(3.0, 3.0, 3.0, 1.5, 1.5, 0.7, 10.0, 1.5)
-
-DEFAULTS = {Flavour.ARDUPILOT: ARDUPILOT_DEFAULTS, Flavour.PX4: PX4_DEFAULTS}
+_MAY_BE_ZERO = frozenset({"land_alt_low_m", "acceptance_radius_m", "position_error_m"})
 OVERRIDABLE = tuple(f.name for f in fields(AutopilotParams))
 
 
-def params_for(flavour: str, overrides: dict[str, float] | None = None) -> AutopilotParams:
-    """The firmware's defaults with a scenario's [autopilot] overrides applied."""
-    base = DEFAULTS[Flavour(flavour)]
-    return replace(base, **overrides) if overrides else base
+def with_overrides(params: AutopilotParams, overrides: dict[str, float] | None) -> AutopilotParams:
+    """``params`` with a scenario's [autopilot] values in place (each checked, by name)."""
+    return replace(params, **overrides) if overrides else params
 
 
 def profile_time_s(distance_m: float, speed_m_s: float, accel_m_s2: float) -> float:

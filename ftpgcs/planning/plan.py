@@ -25,6 +25,7 @@ class LegKind(StrEnum):
     CLIMB = "climb"  # vertical, back up to the cruise altitude
     RETURN = "return"  # horizontal, back over the base
     LAND = "land"  # vertical, down to the base
+    CORNER = "corner"  # a waypoint passed without stopping, as flown: the chord that cuts it
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,8 @@ class FlightPlan:
     paper_lower_bound_s: float
     """The bound as the paper's Section VI computes it, for comparing with its figures."""
     notes: tuple[str, ...] = ()
+    position_error_m: float = 0.0
+    """The robustness margin it was planned with: every disk shrunk by this much."""
 
     @property
     def max_time_s(self) -> float:

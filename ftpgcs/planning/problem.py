@@ -109,11 +109,17 @@ class Sensor:
 
 @dataclass(frozen=True)
 class Problem:
-    """A whole instance: the paper's S, V, R, W, gamma0, alpha, m, h, h0, v_f, v_h; s0 = origin."""
+    """A whole instance: the paper's S, V, R, W, gamma0, alpha, m, h, h0, v_f, v_h; s0 = origin.
+
+    ``position_error_m`` (e) is the robustness margin: how far a real copter may be from where
+    it means to be. Every data-collection disk shrinks by e (``disk_radius_m``), so a plan
+    made and checked in this problem still collects everything when the copter is e off.
+    """
 
     radio: Radio
     fleet: Fleet
     sensors: tuple[Sensor, ...]
+    position_error_m: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.sensors:
@@ -123,6 +129,14 @@ class Problem:
                 f"must be below radio.range_m ({self.radio.range_m}) so that the data-collection "
                 f"disk has a radius, got {self.fleet.cruise_alt_m}",
                 field="fleet.cruise_alt_m",
+            )
+        _finite("autopilot.position_error_m", self.position_error_m)
+        if not 0.0 <= self.position_error_m < 0.5 * self.full_disk_radius_m:
+            raise ScenarioError(
+                f"must be in [0, r/2) = [0, {0.5 * self.full_disk_radius_m:.2f}) m for a "
+                f"data-collection disk of radius r = {self.full_disk_radius_m:.2f} m, "
+                f"got {self.position_error_m!r}",
+                field="autopilot.position_error_m",
             )
         seen: set[str] = set()
         for sensor in self.sensors:
@@ -134,7 +148,7 @@ class Problem:
     def _check_disjoint(self) -> None:
         # The paper assumes disjoint data-collection disks; touching (distance exactly 2r) is
         # allowed. A k-d tree keeps this O(n log n) for fields of many thousand sensors.
-        limit = 2.0 * self.disk_radius_m
+        limit = 2.0 * self.full_disk_radius_m
         pairs = cKDTree(self.xy_m).query_pairs(limit * (1 - 1e-12), output_type="ndarray")
         if len(pairs):
             d = np.hypot(*(self.xy_m[pairs[:, 0]] - self.xy_m[pairs[:, 1]]).T)
@@ -152,9 +166,14 @@ class Problem:
         return len(self.sensors)
 
     @property
-    def disk_radius_m(self) -> float:
+    def full_disk_radius_m(self) -> float:
         """r = sqrt(R^2 - h^2), the radius of every data-collection disk at cruise altitude."""
         return math.sqrt(self.radio.range_m**2 - self.fleet.cruise_alt_m**2)
+
+    @property
+    def disk_radius_m(self) -> float:
+        """The radius planners and the evaluator use: r less the position error e."""
+        return self.full_disk_radius_m - self.position_error_m
 
     @cached_property
     def xy_m(self) -> NDArray[np.float64]:
@@ -168,7 +187,7 @@ class Problem:
 
     def with_vehicles(self, vehicles: int) -> Problem:
         """The same field flown by another number of copters."""
-        return Problem(self.radio, replace(self.fleet, vehicles=vehicles), self.sensors)
+        return replace(self, fleet=replace(self.fleet, vehicles=vehicles))
 
     def with_speeds(self, horizontal_speed_m_s: float, vertical_speed_m_s: float) -> Problem:
         """The same field flown at other speeds."""
@@ -177,4 +196,8 @@ class Problem:
             horizontal_speed_m_s=horizontal_speed_m_s,
             vertical_speed_m_s=vertical_speed_m_s,
         )
-        return Problem(self.radio, fleet, self.sensors)
+        return replace(self, fleet=fleet)
+
+    def with_position_error(self, position_error_m: float) -> Problem:
+        """The same field with every disk shrunk by ``position_error_m`` (0: the paper's)."""
+        return replace(self, position_error_m=position_error_m)

@@ -124,4 +124,5 @@ def certify(
         lower_bound_s(problem, visit_bounds_s),
         paper_bound_s,
         notes,
+        problem.position_error_m,
     )

@@ -56,7 +56,7 @@ from ftpgcs.telemetry.state import (
     collected_sensors,
     fleet_collected,
 )
-from ftpgcs.telemetry.view import LiveView
+from ftpgcs.telemetry.view import LiveView, flown_text
 
 LOGGED_TYPES = HANDLED_TYPES | {"COMMAND_ACK", "MISSION_ACK", "HOME_POSITION"}
 CSV_COLUMNS = (
@@ -122,14 +122,34 @@ def load_plan(plan_dir: Path) -> PlannedFleet:
         if not path.is_file():
             raise InputError(f"{plan_dir}: no {path.name} for vehicle {k} of {len(plan.vehicles)}")
         mission = read_waypoints(path, firmware, k)
-        planned_s = float(entry.get("mission_time_s", planned.predicted_time_s))
+        # The paper model's time, and the expected one as the firmware flies it (braking,
+        # take-off, landing), which flown time is compared with; an older plan lacks it.
+        paper_s = _seconds(entry, "mission_time_s", plan_path, k)
+        planned_s = planned.predicted_time_s if paper_s is None else paper_s
+        expected_s = _seconds(entry, "expected_flight_time_s", plan_path, k)
         sensors = [i for i, amount in planned.collected.items() if amount > 0]
-        vehicles.append(PlannedVehicle.from_mission(mission, scenario.frame, planned_s, sensors))
+        vehicles.append(
+            PlannedVehicle.from_mission(mission, scenario.frame, planned_s, sensors, expected_s)
+        )
     return PlannedFleet(scenario, plan, firmware, tuple(vehicles))
 
 
+def _seconds(entry: dict[str, Any], key: str, path: Path, vehicle: int) -> float | None:
+    """plan.json vehicle ``key`` in seconds; None when absent; InputError when not a time."""
+    value = entry.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0.0:
+        raise InputError(f"{path}: vehicle {vehicle}: {key} {value!r} is not a time in seconds")
+    if not math.isfinite(value):
+        raise InputError(f"{path}: vehicle {vehicle}: {key} {value!r} is not finite")
+    return float(value)
+
+
 def default_timeout_s(plan: PlannedFleet) -> float:
-    longest = max((v.planned_time_s for v in plan.vehicles), default=0.0)
+    longest = max(
+        (max(v.planned_time_s, v.expected_time_s or 0.0) for v in plan.vehicles), default=0.0
+    )
     return 2.0 * longest + TIMEOUT_MARGIN_S
 
 
@@ -154,6 +174,7 @@ class VehicleSummary:
     """False: an empty mission, which need not fly."""
     heard: bool
     planned_s: float
+    """The mission's time in the paper's constant-speed model (plan.json mission_time_s)."""
     flown_s: float
     items_done: int
     items_total: int
@@ -167,6 +188,9 @@ class VehicleSummary:
     phase: str
     sensors: tuple[str, ...]
     """Ids of the sensors complete with a share from this vehicle."""
+    expected_s: float | None = None
+    """The expected flight time as the firmware flies it (plan.json expected_flight_time_s),
+    which ``flown_s`` is compared with; None for a plan without it (then: ``planned_s``)."""
 
 
 @dataclass(frozen=True)
@@ -220,16 +244,17 @@ def format_summary(summary: MonitorSummary) -> str:
         if not v.heard:
             lines.append(head + "never heard")
             continue
-        ratio = f" ({v.flown_s / v.planned_s:.0%} of plan)" if v.planned_s > 0 and v.landed else ""
+        times = flown_text(
+            v.flown_s, v.expected_s, v.planned_s, landed=v.landed, decimals=1, note=True
+        )
         state = "landed" if v.landed else f"not landed ({v.phase}, {v.mode or 'no mode'})"
         sensors = " ".join(v.sensors) if v.sensors else "none"
         silent = ""
         if v.silent_s is not None and v.silent_s > SILENT_S and not v.landed:
             silent = f", silent for {v.silent_s:.0f} s"
         lines.append(
-            head + f"{state}{silent}; flown {v.flown_s:.1f} s of {v.planned_s:.1f} s planned"
-            f"{ratio}; items {v.items_done}/{v.items_total} done ({v.reached} reported reached);"
-            f" sensors collected: {sensors}"
+            head + f"{state}{silent}; {times}; items {v.items_done}/{v.items_total} done"
+            f" ({v.reached} reported reached); sensors collected: {sensors}"
         )
     n = len(summary.sensor_ids)
     if summary.missing:
@@ -551,6 +576,7 @@ class Monitor:
                     mode=snap.mode,
                     phase=str(snap.phase),
                     sensors=tuple(ids[i] for i in own),
+                    expected_s=snap.expected_s,
                 )
             )
             quiet = snap.silent_s is None or snap.silent_s > self.silent_after_s

@@ -1,4 +1,10 @@
-"""ftpgcs report LOGDIR: planned against flown time, and each sensor's data as the flight got it."""
+"""ftpgcs report LOGDIR: flown against expected time, and each sensor's data as the flight got it.
+
+Flown time is compared with the expected flight time, the mission as the firmware flies it
+(plan.json ``expected_flight_time_s``: braking at stops, its take-off and landing); the paper
+model's time (``mission_time_s``, constant speeds) is given beside it. A plan that lacks the
+expected time (an older one) is compared with the paper model, and says so.
+"""
 
 from __future__ import annotations
 
@@ -28,7 +34,10 @@ from ftpgcs.telemetry.listener import CSV_COLUMNS, load_plan
 from ftpgcs.telemetry.state import DataTally, PlannedFleet, collected_sensors
 
 FORMAT = "ftpgcs-flight-report"
-VERSION = 1
+VERSION = 2
+"""2: ``expected_s``, ``paper_model_s``, ``flown_over_expected``, ``flown_over_paper_model``
+and ``compared_with`` per vehicle, in place of 1's ``flown_over_planned`` (against the paper
+model); ``planned_s`` stays, the paper model's time as in 1."""
 _DPI = 100
 _DONE_FACE, _DONE_EDGE = "#dcefdc", "#7fbf7f"
 _SHORT_FACE, _SHORT_EDGE = "#f8dcdc", "#d98c8c"
@@ -64,6 +73,7 @@ class FlownVehicle:
     """False for an empty mission."""
     samples: int
     planned_s: float
+    """The paper model's time (plan.json mission_time_s)."""
     flown_s: float
     flew: bool
     landed: bool
@@ -73,6 +83,21 @@ class FlownVehicle:
     distance_m: float
     collected: tuple[float, ...]
     """Data this vehicle's flown track collected from each sensor."""
+    expected_s: float | None = None
+    """As the firmware flies it (plan.json expected_flight_time_s); None: the plan lacks it."""
+
+    @property
+    def reference(self) -> tuple[str, float]:
+        """What the flown time is compared with: ("expected", s), or ("paper model", s)."""
+        if self.expected_s is not None:
+            return "expected", self.expected_s
+        return "paper model", self.planned_s
+
+    def flown_over(self, seconds: float | None) -> float | None:
+        """flown_s / seconds, when it flew and seconds is known and positive."""
+        if seconds is None or seconds <= 0 or not self.flew:
+            return None
+        return self.flown_s / seconds
 
 
 @dataclass(frozen=True)
@@ -213,6 +238,7 @@ def flight_report(log: FlightLog) -> FlightReport:
                 clock=clock,
                 distance_m=distance,
                 collected=tuple(float(x) for x in tally.collected),
+                expected_s=planned.expected_time_s,
             )
         )
     total = np.sum([v.collected for v in vehicles], axis=0) if vehicles else np.zeros(problem.n)
@@ -243,11 +269,13 @@ def report_json(report: FlightReport) -> dict[str, Any]:
                 "vehicle": v.vehicle,
                 "empty_mission": not v.counts,
                 "samples": v.samples,
-                "planned_s": v.planned_s,
                 "flown_s": v.flown_s,
-                "flown_over_planned": v.flown_s / v.planned_s
-                if v.planned_s > 0 and v.flew
-                else None,
+                "expected_s": v.expected_s,
+                "paper_model_s": v.planned_s,
+                "planned_s": v.planned_s,
+                "compared_with": v.reference[0],
+                "flown_over_expected": v.flown_over(v.expected_s),
+                "flown_over_paper_model": v.flown_over(v.planned_s),
                 "flew": v.flew,
                 "landed": v.landed,
                 "clock": v.clock,
@@ -275,21 +303,36 @@ def format_report(report: FlightReport) -> str:
     lines = [
         f"flight log {report.log_dir} (scenario {report.scenario}, {len(report.vehicles)} "
         f"vehicles, {len(report.sensors)} sensors)",
-        f"{'vehicle':>7}  {'planned_s':>9}  {'flown_s':>9}  {'flown/plan':>10}  "
-        f"{'samples':>7}  landed",
+        f"{'vehicle':>7}  {'flown_s':>9}  {'expected_s':>10}  {'paper_model_s':>13}  "
+        f"{'flown is':<22}  {'samples':>7}  landed",
     ]
+    older = []
     for v in report.vehicles:
         if not v.counts:
             lines.append(f"{v.vehicle:>7}  empty mission")
             continue
-        ratio = f"{v.flown_s / v.planned_s:>10.3f}" if v.planned_s > 0 and v.flew else f"{'-':>10}"
+        name, seconds = v.reference
+        ratio = v.flown_over(seconds)
+        compared = "-" if ratio is None else f"{ratio:.1%} of {name}"
         landed = (
             "yes"
             if v.landed
             else ("no (not landed by the end of the log)" if v.flew else "never flew")
         )
-        times = f"{v.planned_s:>9.1f}  {v.flown_s:>9.1f}"
-        lines.append(f"{v.vehicle:>7}  {times}  {ratio}  {v.samples:>7}  {landed}")
+        expected = "-" if v.expected_s is None else f"{v.expected_s:.1f}"
+        times = f"{v.flown_s:>9.1f}  {expected:>10}  {v.planned_s:>13.1f}"
+        lines.append(f"{v.vehicle:>7}  {times}  {compared:<22}  {v.samples:>7}  {landed}")
+        if v.expected_s is None:
+            older.append(str(v.vehicle))
+    lines.append(
+        "expected: as the firmware flies the mission (braking, take-off, landing); "
+        "paper model: constant speeds"
+    )
+    if older:
+        lines.append(
+            f"vehicle {', '.join(older)}: plan.json gives no expected flight time (an older "
+            "plan); compared with the paper model"
+        )
     width = max(6, *(len(s.id) for s in report.sensors))
     lines.append(f"{'sensor':<{width}}  {'data':>10}  {'collected':>10}  fraction")
     for s in report.sensors:
@@ -368,7 +411,11 @@ def render_report_png(log: FlightLog, report: FlightReport) -> bytes:
                 max(extent[3], float(points[:, 1].max())),
             ]
         if flown.counts:
-            label = f"vehicle {k}: flown {flown.flown_s:.0f} s / planned {flown.planned_s:.0f} s"
+            label = f"vehicle {k}: flown {flown.flown_s:.0f} s / "
+            if flown.expected_s is not None:
+                label += f"expected {flown.expected_s:.0f} s (paper model {flown.planned_s:.0f} s)"
+            else:
+                label += f"paper model {flown.planned_s:.0f} s"
             if flown.flew and not flown.landed:
                 label += " (not landed)"
         else:

@@ -151,9 +151,13 @@ class PlannedVehicle:
     targets: Mapping[int, Point]
     """(east_m, north_m, up_m) of every positional item, by seq."""
     planned_time_s: float
-    """The mission's time in the model as written (plan.json mission_time_s)."""
+    """The mission's time in the paper's constant-speed model, as written (plan.json
+    mission_time_s)."""
     sensors: tuple[int, ...] = ()
     """Indices of the sensors the plan has this vehicle collect from."""
+    expected_time_s: float | None = None
+    """The mission as the firmware flies it: braking at stops, its take-off and landing
+    (plan.json expected_flight_time_s); None for a plan that does not give it."""
 
     @classmethod
     def from_mission(
@@ -162,6 +166,7 @@ class PlannedVehicle:
         frame: LocalFrame,
         planned_time_s: float,
         sensors: Iterable[int] = (),
+        expected_time_s: float | None = None,
     ) -> PlannedVehicle:
         targets: dict[int, Point] = {}
         for item in mission.items:
@@ -178,6 +183,7 @@ class PlannedVehicle:
             MappingProxyType(targets),
             float(planned_time_s),
             tuple(sorted(sensors)),
+            None if expected_time_s is None else float(expected_time_s),
         )
 
     @property
@@ -414,6 +420,9 @@ class VehicleSnapshot:
     silent_s: float | None
     """How long since it was last heard (None: never heard)."""
     planned_sensors: tuple[int, ...]
+    expected_s: float | None = None
+    """The planned flight time as the firmware flies it (None: the plan does not give it);
+    ``planned_s`` is the paper model's."""
 
     @property
     def last_text(self) -> str:
@@ -758,6 +767,7 @@ class VehicleState:
             last_heard_s=self.last_heard_s,
             silent_s=None if self.last_heard_s is None else max(0.0, now_s - self.last_heard_s),
             planned_sensors=self.planned.sensors,
+            expected_s=self.planned.expected_time_s,
         )
 
 

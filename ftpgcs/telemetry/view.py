@@ -19,18 +19,68 @@ LIST_SENSORS_UP_TO = 12
 TEXT_WIDTH = 40
 REDRAW_S = 0.5
 LINES_EVERY_S = 10.0
+STATUS_SHOWN_S = 10.0
+"""A vehicle's last STATUSTEXT is shown this long after it arrived (on the monitor's clock,
+which a sped-up simulation does not speed up), or until a newer one comes; the logs keep all."""
 
-_COLUMNS = (
-    ("veh", 3),
-    ("sysid", 5),
-    ("mode", 12),
-    ("armed", 5),
-    ("item", 7),
-    ("phase", 22),
-    ("flown/planned", 14),
-    ("batt", 4),
-    ("sensors", 16),
-)
+_HEAD = (("veh", 3), ("sysid", 5), ("mode", 12), ("armed", 5), ("item", 7), ("phase", 22))
+_TAIL = (("batt", 4), ("sensors", 16))
+_TIMES_EXPECTED = (("flown/expected", 14), ("paper model", 11))
+_TIMES_PAPER = (("flown/paper model", 17),)
+"""For a plan that gives no expected flight time (an older plan.json)."""
+
+
+def has_expected(plan: PlannedFleet) -> bool:
+    """Every vehicle that flies has the expected flight time (plan.json
+    expected_flight_time_s), which flown time is then compared with."""
+    return all(v.expected_time_s is not None for v in plan.vehicles if not v.empty)
+
+
+def _columns(plan: PlannedFleet) -> tuple[tuple[str, int], ...]:
+    return (*_HEAD, *(_TIMES_EXPECTED if has_expected(plan) else _TIMES_PAPER), *_TAIL)
+
+
+def flown_text(
+    flown_s: float,
+    expected_s: float | None,
+    paper_s: float,
+    *,
+    landed: bool,
+    decimals: int = 0,
+    note: bool = False,
+) -> str:
+    """Flown time against the expected flight time (as the firmware flies it), with the
+    paper model's time beside it; against the paper model when no expected time is known.
+
+    >>> flown_text(401.2, 399.4, 368.4, landed=True)
+    'flown 401 s, 100% of expected 399 s (paper model 368 s)'
+    >>> flown_text(25.0, 399.4, 368.4, landed=False)
+    'flown 25 s of 399 s expected (paper model 368 s)'
+    >>> flown_text(401.2, None, 368.4, landed=True, decimals=1, note=True)
+    'flown 401.2 s, 109% of paper model 368.4 s (plan.json gives no expected flight time)'
+    """
+
+    def sec(x: float) -> str:
+        return f"{x:.{decimals}f} s"
+
+    if expected_s is not None:
+        reference, name, tail = expected_s, "expected", f" (paper model {sec(paper_s)})"
+    else:
+        reference, name = paper_s, "paper model"
+        tail = " (plan.json gives no expected flight time)" if note else ""
+    if landed and reference > 0:
+        return f"flown {sec(flown_s)}, {flown_s / reference:.0%} of {name} {sec(reference)}{tail}"
+    if expected_s is not None:
+        return f"flown {sec(flown_s)} of {sec(reference)} expected{tail}"
+    return f"flown {sec(flown_s)} of {sec(reference)} in the paper model{tail}"
+
+
+def shown_text(snap: VehicleSnapshot, now_s: float) -> str:
+    """The vehicle's last status text while it is fresh (STATUS_SHOWN_S), else ""."""
+    if not snap.status:
+        return ""
+    last = snap.status[-1]
+    return last.text if now_s - last.time_s < STATUS_SHOWN_S else ""
 
 
 def _clip(text: str, width: int) -> str:
@@ -53,11 +103,15 @@ def _sensors(snap: VehicleSnapshot, done: set[int], ids: Sequence[str]) -> str:
     return text
 
 
-def _cells(snap: VehicleSnapshot, done: set[int], ids: Sequence[str]) -> list[str]:
+def _cells(snap: VehicleSnapshot, done: set[int], ids: Sequence[str], expected: bool) -> list[str]:
     if not snap.counts:
         return [str(snap.vehicle), str(snap.sysid), "", "", "", "empty mission"]
     item = f"{snap.item if snap.item is not None else '-'}/{snap.items_total}"
     battery = "-" if snap.battery_pct is None else f"{snap.battery_pct}%"
+    if expected and snap.expected_s is not None:
+        times = [f"{snap.flown_s:.0f}/{snap.expected_s:.0f} s", f"{snap.planned_s:.0f} s"]
+    else:
+        times = [f"{snap.flown_s:.0f}/{snap.planned_s:.0f} s"]
     return [
         str(snap.vehicle),
         str(snap.sysid),
@@ -65,7 +119,7 @@ def _cells(snap: VehicleSnapshot, done: set[int], ids: Sequence[str]) -> list[st
         "yes" if snap.armed else "no",
         item,
         _phase(snap),
-        f"{snap.flown_s:.0f}/{snap.planned_s:.0f} s",
+        *times,
         battery,
         _sensors(snap, done, ids),
     ]
@@ -87,37 +141,47 @@ def fleet_line(states: Sequence[VehicleSnapshot], plan: PlannedFleet) -> str:
     return line + f"; {landed}/{flying} vehicles landed"
 
 
-def render(states: Sequence[VehicleSnapshot], plan: PlannedFleet) -> str:
+def render(states: Sequence[VehicleSnapshot], plan: PlannedFleet, *, now_s: float) -> str:
     """The table: one row per vehicle, then the fleet's line. Pure: the same input, the same text.
 
     Columns: vehicle, sysid, mode, armed, item k/N, phase (with "silent N s" when the vehicle
-    has not been heard for a while), time flown / planned, battery, the sensors of its plan
-    whose data is in (count, and ids for small fields), and its last status text.
+    has not been heard for a while), time flown / expected as the firmware flies it, the
+    paper model's time (a plan without expected times: flown / paper model), battery, the
+    sensors of its plan whose data is in (count, and ids for small fields), and its last
+    status text while it is fresh: ``now_s`` is the monitor's clock, as the snapshots'.
     """
     problem = plan.problem
     ids = [s.id for s in problem.sensors]
     total = fleet_collected((s.collected for s in states), problem.n)
     done = set(collected_sensors(total, problem.data))
-    header = "  ".join(f"{name:<{width}}" for name, width in _COLUMNS) + "  last status"
+    columns = _columns(plan)
+    expected = has_expected(plan)
+    header = "  ".join(f"{name:<{width}}" for name, width in columns) + "  last status"
     lines = [header.rstrip()]
     for snap in states:
-        cells = _cells(snap, done, ids)  # an empty mission has fewer cells than columns
-        widths = [width for _, width in _COLUMNS]
+        cells = _cells(snap, done, ids, expected)  # an empty mission has fewer cells
+        widths = [width for _, width in columns]
         row = "  ".join(
             f"{_clip(cell, width):<{width}}" for cell, width in zip(cells, widths, strict=False)
         )
-        if snap.counts and snap.last_text:
-            row += "  " + _clip(snap.last_text, TEXT_WIDTH)
+        text = shown_text(snap, now_s)
+        if snap.counts and text:
+            row += "  " + _clip(text, TEXT_WIDTH)
         lines.append(row.rstrip())
     lines.append(fleet_line(states, plan))
     return "\n".join(lines)
 
 
 def status_line(
-    snap: VehicleSnapshot, plan: PlannedFleet, collected: set[int] | None = None
+    snap: VehicleSnapshot,
+    plan: PlannedFleet,
+    collected: set[int] | None = None,
+    *,
+    now_s: float,
 ) -> str:
     """One vehicle on one line, for logs and pipes; ``collected``: sensors the fleet has done
-    (by default, what this vehicle alone has)."""
+    (by default, what this vehicle alone has); ``now_s``: the monitor's clock, to show the
+    last status text only while it is fresh."""
     ids = [s.id for s in plan.problem.sensors]
     if not snap.counts:
         return f"vehicle {snap.vehicle}: empty mission"
@@ -129,7 +193,7 @@ def status_line(
     line = (
         f"vehicle {snap.vehicle}: {snap.mode or '-'} {'armed' if snap.armed else 'disarmed'}, "
         f"item {snap.item if snap.item is not None else '-'}/{snap.items_total}, {_phase(snap)}, "
-        f"{snap.flown_s:.0f}/{snap.planned_s:.0f} s"
+        + flown_text(snap.flown_s, snap.expected_s, snap.planned_s, landed=snap.landed_and_disarmed)
     )
     if snap.battery_pct is not None:
         line += f", battery {snap.battery_pct}%"
@@ -137,14 +201,16 @@ def status_line(
         line += f", sensors collected {len(done)}/{len(snap.planned_sensors)}"
         if len(ids) <= LIST_SENSORS_UP_TO and done:
             line += " (" + " ".join(ids[i] for i in done) + ")"
-    if snap.last_text:
-        line += f" | {_clip(snap.last_text, TEXT_WIDTH)}"
+    text = shown_text(snap, now_s)
+    if text:
+        line += f" | {_clip(text, TEXT_WIDTH)}"
     return line
 
 
 class LiveView:
     """On a terminal, the table redrawn in place at about 2 Hz; into a pipe or a file, one line
-    per vehicle when its phase, mode or armed state changes, and all of them every 10 s."""
+    per vehicle when its phase, mode or armed state changes or a status text comes, and all
+    of them every 10 s. A status text is shown for STATUS_SHOWN_S after it came."""
 
     def __init__(
         self,
@@ -168,7 +234,7 @@ class LiveView:
     def update(self, states: Sequence[VehicleSnapshot], now_s: float) -> None:
         if self.tty:
             if self._last_draw_s is None or now_s - self._last_draw_s >= self.redraw_s:
-                self._draw(states)
+                self._draw(states, now_s)
                 self._last_draw_s = now_s
             return
         everyone = self._last_all_s is None or now_s - self._last_all_s >= self.lines_every_s
@@ -178,9 +244,17 @@ class LiveView:
         total = fleet_collected((s.collected for s in states), problem.n)
         done = set(collected_sensors(total, problem.data))
         for snap in states:
-            key = (snap.phase, snap.mode, snap.armed, snap.heard, snap.landed_and_disarmed)
+            last_status = snap.status[-1] if snap.status else None
+            key = (
+                snap.phase,
+                snap.mode,
+                snap.armed,
+                snap.heard,
+                snap.landed_and_disarmed,
+                last_status,
+            )
             if everyone or self._last_key.get(snap.vehicle) != key:
-                print(status_line(snap, self.plan, done), file=self.out)
+                print(status_line(snap, self.plan, done, now_s=now_s), file=self.out)
             self._last_key[snap.vehicle] = key
         if everyone:
             print(fleet_line(states, self.plan), file=self.out)
@@ -189,12 +263,13 @@ class LiveView:
     def close(self, states: Sequence[VehicleSnapshot], now_s: float) -> None:
         """The last state stays on screen above the summary."""
         if self.tty:
-            self._draw(states)
+            self._draw(states, now_s)
 
-    def _draw(self, states: Sequence[VehicleSnapshot]) -> None:
+    def _draw(self, states: Sequence[VehicleSnapshot], now_s: float) -> None:
         # Lines longer than the terminal would wrap and break the cursor-up count.
         width = shutil.get_terminal_size((120, 24)).columns
-        lines = [_clip(line, width - 1) for line in render(states, self.plan).split("\n")]
+        text = render(states, self.plan, now_s=now_s)
+        lines = [_clip(line, width - 1) for line in text.split("\n")]
         if self._drawn_lines:
             self.out.write(f"\x1b[{self._drawn_lines}F\x1b[J")
         self.out.write("\n".join(lines) + "\n")

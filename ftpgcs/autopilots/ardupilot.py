@@ -1,0 +1,176 @@
+"""ArduCopter (ArduPilot master of 2025-07, as built in ../shared/sitl).
+
+Mission storage (libraries/AP_Mission/AP_Mission.cpp, checked against SITL read-backs): each
+item is packed into 15 bytes, so a copter keeps far less than MISSION_ITEM_INT carries:
+
+- position: lat/lon as sent; the altitude as int32 centimetres, ``(int)(z * 100.0f)`` in
+  float32 (truncated: 17.2399 m comes back as 17.23 m); frame 0/5 or 3/6 read back as 0 or 3.
+- NAV_WAYPOINT: only param1 (hold) as uint16 whole seconds; params 2-4 dropped (ArduCopter
+  ignores a per-item acceptance radius: WPNAV_RADIUS decides for every waypoint).
+- NAV_LOITER_TIME: param1 as uint16 seconds; param3 read back as -1 or 1 (direction),
+  param4 as 0 or 1 (crosstrack exit).
+- NAV_LAND: param1 as uint16; param4 read back as -1 or 1. NAV_TAKEOFF: param1 as uint16.
+- DO_CHANGE_SPEED: type (uint8), speed and throttle (float); param4 dropped; no position.
+- seq 0 is home: it keeps its own there, whatever is sent. autocontinue always reads back 1.
+
+Flying: GUIDED, arm, take off, AUTO (AUTO alone from the ground would need a throttle-up);
+DO_CHANGE_SPEED types 2 and 3 set the climb and descent speeds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from types import MappingProxyType
+from typing import ClassVar
+
+import numpy as np
+
+from ftpgcs.autopilots.base import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    Autopilot,
+    StartStep,
+    StepKind,
+)
+from ftpgcs.items import (
+    ABSOLUTE_FRAMES,
+    POSITIONAL,
+    Firmware,
+    MavCmd,
+    MavFrame,
+    MissionItem,
+)
+from ftpgcs.planning.flight_time import AutopilotParams
+
+# custom_mode numbers (ArduCopter/mode.h).
+MODES = MappingProxyType(
+    {
+        0: "STABILIZE",
+        1: "ACRO",
+        2: "ALT_HOLD",
+        3: "AUTO",
+        4: "GUIDED",
+        5: "LOITER",
+        6: "RTL",
+        7: "CIRCLE",
+        9: "LAND",
+        11: "DRIFT",
+        13: "SPORT",
+        14: "FLIP",
+        15: "AUTOTUNE",
+        16: "POSHOLD",
+        17: "BRAKE",
+        18: "THROW",
+        19: "AVOID_ADSB",
+        20: "GUIDED_NOGPS",
+        21: "SMART_RTL",
+        22: "FLOWHOLD",
+        23: "FOLLOW",
+        24: "ZIGZAG",
+        25: "SYSTEMID",
+        26: "AUTOROTATE",
+        27: "AUTO_RTL",
+        28: "TURTLE",
+    }
+)
+MODE_NUMBER = MappingProxyType({name: number for number, name in MODES.items()})
+
+_UINT16_MAX = 65535
+
+
+def _uint16(value: float) -> float:
+    """A float param kept as uint16, as C converts it (truncation; clamped here, not wrapped)."""
+    if not np.isfinite(value) or value <= 0:
+        return 0.0
+    return float(min(int(value), _UINT16_MAX))
+
+
+def _altitude(z: float) -> float:
+    """The altitude kept as int32 centimetres and read back as float32 metres."""
+    cm = np.trunc(np.float32(z) * np.float32(100.0))
+    return float(np.float32(np.float32(cm) * np.float32(0.01)))
+
+
+class ArduCopter(Autopilot):
+    firmware: ClassVar[Firmware] = Firmware.ARDUPILOT
+    mav_autopilot: ClassVar[int] = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
+    home_at_seq0: ClassVar[bool] = True
+    # WPNAV_ACCEL 250 cm/s^2, WPNAV_ACCEL_Z 100 cm/s^2, LAND_SPEED 50 cm/s below LAND_ALT_LOW
+    # 1000 cm, LAND_SPEED_HIGH 0 (= WPNAV_SPEED_DN); climb and descent follow the mission's
+    # DO_CHANGE_SPEED types 2 and 3; WPNAV_RADIUS 200 cm (libraries/AC_WPNav/AC_WPNav.cpp).
+    defaults: ClassVar[AutopilotParams] = AutopilotParams(
+        horizontal_accel_m_s2=2.5,
+        vertical_accel_m_s2=1.0,
+        climb_speed_m_s=None,
+        descent_speed_m_s=None,
+        takeoff_speed_m_s=None,
+        land_speed_m_s=0.5,
+        land_alt_low_m=10.0,
+        land_speed_high_m_s=None,
+        acceptance_radius_m=2.0,
+        position_error_m=2.5,
+    )
+    max_hover_s: ClassVar[float] = float(_UINT16_MAX)
+    altitude_resolution_m: ClassVar[float] = 0.01
+    vertical_speed_items: ClassVar[bool] = True
+    waypoint_acceptance_param2: ClassVar[bool] = False
+
+    def stored(self, item: MissionItem) -> MissionItem:
+        p1, p2, p3, p4 = item.params
+        command = item.command
+        if command == MavCmd.NAV_WAYPOINT or command == MavCmd.NAV_TAKEOFF:
+            params = (_uint16(p1), 0.0, 0.0, 0.0)
+        elif command == MavCmd.NAV_LOITER_TIME:
+            params = (_uint16(p1), 0.0, -1.0 if p3 < 0 else 1.0, 1.0 if p4 > 0 else 0.0)
+        elif command == MavCmd.NAV_LAND:
+            params = (_uint16(p1), 0.0, 0.0, -1.0 if p4 < 0 else 1.0)
+        elif command == MavCmd.DO_CHANGE_SPEED:
+            speed_type = float(int(p1) & 0xFF) if np.isfinite(p1) else 0.0
+            params = (speed_type, float(np.float32(p2)), float(np.float32(p3)), 0.0)
+        else:
+            params = tuple(float(np.float32(p)) for p in item.params)  # type: ignore[assignment]
+        if command in POSITIONAL:
+            frame = (
+                MavFrame.GLOBAL if item.frame in ABSOLUTE_FRAMES else MavFrame.GLOBAL_RELATIVE_ALT
+            )
+            x, y, z = item.x, item.y, _altitude(item.z)
+        else:
+            frame, x, y, z = MavFrame.GLOBAL, 0, 0, 0.0
+        return replace(
+            item,
+            frame=int(frame),
+            param1=params[0],
+            param2=params[1],
+            param3=params[2],
+            param4=params[3],
+            x=x,
+            y=y,
+            z=z,
+            autocontinue=1,
+            current=0,
+        )
+
+    def hover_s(self, need_s: float) -> float:
+        # Whole seconds, rounded up so that the hover is never shorter than needed.
+        return float(np.ceil(need_s - 1e-9)) if need_s > 0 else 0.0
+
+    def mode_name(self, custom_mode: int) -> str:
+        return MODES.get(custom_mode, f"MODE {custom_mode}")
+
+    def start_steps(self, takeoff_alt_m: float) -> tuple[StartStep, ...]:
+        def mode(name: str) -> StartStep:
+            flag = float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+            return StartStep(
+                StepKind.MODE, MAV_CMD_DO_SET_MODE, (flag, float(MODE_NUMBER[name])), name
+            )
+
+        return (
+            mode("GUIDED"),
+            StartStep(StepKind.ARM, MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm"),
+            StartStep(
+                StepKind.TAKEOFF, MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, takeoff_alt_m), "take-off"
+            ),
+            mode("AUTO"),
+        )

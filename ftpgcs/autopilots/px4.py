@@ -1,0 +1,164 @@
+"""PX4 multicopter (PX4 main of 2025-07, as built in ../shared/sitl with SIH).
+
+Mission storage (src/modules/mavlink/mavlink_mission.cpp, checked against SITL read-backs):
+a ``mission_item_s`` per item in dataman, floats throughout:
+
+- position: lat/lon as sent, altitude float32; frames read back in their _INT form
+  (3 as 6, 0 as 5); DO items keep frame 2 and no position.
+- NAV_WAYPOINT: param1 hold, param2 acceptance radius (honoured for the item when > 0),
+  param4 yaw in degrees; param3 dropped.
+- NAV_LOITER_TIME: params 1-4 kept (time, heading, radius, exit).
+- NAV_LAND: param2 (precision landing) and param4 (yaw); NAV_TAKEOFF: param4 (yaw) only.
+- Yaw reads back wrapped to [0, 360): -1 comes back as 359.
+- No home item: seq 0 is the first real item.
+
+Flying: arm, then MAV_CMD_MISSION_START. Any DO_CHANGE_SPEED type sets its cruise speed, so
+missions carry the ground speed only; it climbs and descends at MPC_Z_V_AUTO_UP / _DN.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from types import MappingProxyType
+from typing import ClassVar
+
+import numpy as np
+
+from ftpgcs.autopilots.base import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_MISSION_START,
+    Autopilot,
+    StartStep,
+    StepKind,
+)
+from ftpgcs.items import ABSOLUTE_FRAMES, POSITIONAL, Firmware, MavCmd, MavFrame, MissionItem
+from ftpgcs.planning.flight_time import AutopilotParams
+
+# custom_mode: main mode in bits 16-23, sub mode in 24-31 (px4_custom_mode.h); names as
+# QGroundControl shows them.
+MAIN_MODES = MappingProxyType(
+    {
+        1: "MANUAL",
+        2: "ALTCTL",
+        3: "POSCTL",
+        4: "AUTO",
+        5: "ACRO",
+        6: "OFFBOARD",
+        7: "STABILIZED",
+        8: "RATTITUDE",
+        9: "SIMPLE",
+        10: "TERMINATION",
+    }
+)
+AUTO_SUB_MODES = MappingProxyType(
+    {
+        1: "READY",
+        2: "TAKEOFF",
+        3: "LOITER",
+        4: "MISSION",
+        5: "RTL",
+        6: "LAND",
+        8: "FOLLOW_TARGET",
+        9: "PRECLAND",
+        10: "VTOL_TAKEOFF",
+    }
+)
+POSCTL_SUB_MODES = MappingProxyType({1: "ORBIT", 2: "SLOW"})
+
+
+def _f32(value: float) -> float:
+    return float(np.float32(value))
+
+
+def _yaw(degrees: float) -> float:
+    return degrees if math.isnan(degrees) else _f32(degrees % 360.0)
+
+
+class Px4(Autopilot):
+    firmware: ClassVar[Firmware] = Firmware.PX4
+    mav_autopilot: ClassVar[int] = 12  # MAV_AUTOPILOT_PX4
+    home_at_seq0: ClassVar[bool] = False
+    # MPC_ACC_HOR 3, MPC_ACC_DOWN_MAX 3 / MPC_ACC_UP_MAX 4 (the lower taken), MPC_Z_V_AUTO_UP
+    # 3, MPC_Z_V_AUTO_DN 1.5, MPC_TKO_SPEED 1.5, MPC_LAND_SPEED 0.7 below MPC_LAND_ALT1 10 m;
+    # NAV_ACC_RAD 2 m for multicopters (etc/init.d/rc.mc_defaults).
+    defaults: ClassVar[AutopilotParams] = AutopilotParams(
+        horizontal_accel_m_s2=3.0,
+        vertical_accel_m_s2=3.0,
+        climb_speed_m_s=3.0,
+        descent_speed_m_s=1.5,
+        takeoff_speed_m_s=1.5,
+        land_speed_m_s=0.7,
+        land_alt_low_m=10.0,
+        land_speed_high_m_s=1.5,
+        acceptance_radius_m=2.0,
+        position_error_m=2.5,
+    )
+    max_hover_s: ClassVar[float] = 3.0e38
+    altitude_resolution_m: ClassVar[float] = 1e-3
+    vertical_speed_items: ClassVar[bool] = False
+    # Every pass-by waypoint carries the radius the robustness model assumes, so that the
+    # vehicle's own NAV_ACC_RAD (10 m on airframes without the multicopter defaults) cannot
+    # make it cut corners wider than the plan allows for.
+    waypoint_acceptance_param2: ClassVar[bool] = True
+
+    def stored(self, item: MissionItem) -> MissionItem:
+        p1, p2, p3, p4 = (_f32(p) for p in item.params)
+        command = item.command
+        if command == MavCmd.NAV_WAYPOINT:
+            params = (p1, p2, 0.0, _yaw(p4))
+        elif command == MavCmd.NAV_LAND:
+            params = (0.0, p2, 0.0, _yaw(p4))
+        elif command == MavCmd.NAV_TAKEOFF:
+            params = (0.0, 0.0, 0.0, _yaw(p4))
+        else:
+            params = (p1, p2, p3, p4)
+        if command in POSITIONAL:
+            frame = (
+                MavFrame.GLOBAL_INT
+                if item.frame in ABSOLUTE_FRAMES
+                else MavFrame.GLOBAL_RELATIVE_ALT_INT
+            )
+            x, y, z = item.x, item.y, _f32(item.z)
+        else:
+            frame, x, y, z = MavFrame.MISSION, 0, 0, 0.0
+        return replace(
+            item,
+            frame=int(frame),
+            param1=params[0],
+            param2=params[1],
+            param3=params[2],
+            param4=params[3],
+            x=x,
+            y=y,
+            z=z,
+            current=0,
+        )
+
+    def hover_s(self, need_s: float) -> float:
+        # Tenths of a second read well and cost nothing; param1 is a float32 on the wire,
+        # so take the first float32 at or above the need.
+        if need_s <= 0:
+            return 0.0
+        s = math.ceil(need_s * 10.0 - 1e-9) / 10.0
+        value = np.float32(s)
+        while float(value) < s:
+            value = np.nextafter(value, np.float32(np.inf))
+        return float(value)
+
+    def mode_name(self, custom_mode: int) -> str:
+        main = (custom_mode >> 16) & 0xFF
+        sub = (custom_mode >> 24) & 0xFF
+        main_name = MAIN_MODES.get(main)
+        if main_name is None:
+            return f"MODE {custom_mode}"
+        subs = {4: AUTO_SUB_MODES, 3: POSCTL_SUB_MODES}.get(main)
+        if subs is None or sub == 0:
+            return main_name
+        return f"{main_name}.{subs.get(sub, str(sub))}"
+
+    def start_steps(self, takeoff_alt_m: float) -> tuple[StartStep, ...]:
+        return (
+            StartStep(StepKind.ARM, MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm"),
+            StartStep(StepKind.COMMAND, MAV_CMD_MISSION_START, (0.0, 0.0), "mission start"),
+        )
