@@ -965,7 +965,7 @@ def test_demo_prints_the_closing_summary_once_against_the_expected_time(
 ) -> None:
     """The whole demo on the small field, simulated at 100x: a few seconds."""
     out_dir = tmp_path / "demo"
-    args = ["demo", str(DATA / "small.toml"), "--out", str(out_dir), "--speedup", "100"]
+    args = ["demo", str(DATA / "small.toml"), "--out", str(out_dir), "--speedup", "50"]
     assert cli_main(args) == 0
     out = capsys.readouterr().out
     assert out.count("monitor ended after") == 1

@@ -1,5 +1,6 @@
 """Watching a fleet fly its missions: per-vehicle state, logs, a live view, and a flight report."""
 
+from ftpgcs.autopilots import mode_name
 from ftpgcs.telemetry.state import (
     DataTally,
     Phase,
@@ -11,7 +12,6 @@ from ftpgcs.telemetry.state import (
     VehicleState,
     collected_sensors,
     fleet_collected,
-    mode_name,
 )
 
 __all__ = [

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from ftpgcs.autopilots import by_mav_autopilot, mode_name
 from ftpgcs.geodesy import LocalFrame
 from ftpgcs.mission import Firmware, MavCmd, MavFrame, Mission, MissionItem
 from ftpgcs.planning.plan import FlightPlan, Point
@@ -27,9 +28,7 @@ Message = Any  # a pymavlink message; pymavlink ships no type hints
 # --- MAVLink values this module reads (the dialect's numbers, named) -----------------------
 
 AUTOPILOT_GENERIC = 0
-AUTOPILOT_ARDUPILOT = 3
 AUTOPILOT_INVALID = 8  # a GCS or a component that is not a flight controller
-AUTOPILOT_PX4 = 12
 MAV_TYPE_GCS = 6
 MODE_FLAG_SAFETY_ARMED = 128
 
@@ -43,99 +42,12 @@ LANDED_STATE_NAME = {0: "undefined", 1: "on ground", 2: "in air", 3: "taking off
 MISSION_STATE_COMPLETE = 5
 _UINT16_MAX = 65535
 
-# ArduCopter custom_mode numbers (ArduCopter/mode.h).
-COPTER_MODES: Mapping[int, str] = MappingProxyType(
-    {
-        0: "STABILIZE",
-        1: "ACRO",
-        2: "ALT_HOLD",
-        3: "AUTO",
-        4: "GUIDED",
-        5: "LOITER",
-        6: "RTL",
-        7: "CIRCLE",
-        9: "LAND",
-        11: "DRIFT",
-        13: "SPORT",
-        14: "FLIP",
-        15: "AUTOTUNE",
-        16: "POSHOLD",
-        17: "BRAKE",
-        18: "THROW",
-        19: "AVOID_ADSB",
-        20: "GUIDED_NOGPS",
-        21: "SMART_RTL",
-        22: "FLOWHOLD",
-        23: "FOLLOW",
-        24: "ZIGZAG",
-        25: "SYSTEMID",
-        26: "AUTOROTATE",
-        27: "AUTO_RTL",
-        28: "TURTLE",
-    }
-)
-# PX4 packs its mode into custom_mode: main mode in bits 16-23, sub mode in 24-31
-# (px4_custom_mode.h); names as QGroundControl shows them.
-PX4_MAIN_MODES: Mapping[int, str] = MappingProxyType(
-    {
-        1: "MANUAL",
-        2: "ALTCTL",
-        3: "POSCTL",
-        4: "AUTO",
-        5: "ACRO",
-        6: "OFFBOARD",
-        7: "STABILIZED",
-        8: "RATTITUDE",
-        9: "SIMPLE",
-        10: "TERMINATION",
-    }
-)
-PX4_AUTO_SUB_MODES: Mapping[int, str] = MappingProxyType(
-    {
-        1: "READY",
-        2: "TAKEOFF",
-        3: "LOITER",
-        4: "MISSION",
-        5: "RTL",
-        6: "LAND",
-        8: "FOLLOW_TARGET",
-        9: "PRECLAND",
-        10: "VTOL_TAKEOFF",
-    }
-)
-PX4_POSCTL_SUB_MODES: Mapping[int, str] = MappingProxyType({1: "ORBIT", 2: "SLOW"})
-
 _MISSION_MODES = frozenset({"AUTO", "AUTO.MISSION"})
 _RETURN_MODES = frozenset({"RTL", "SMART_RTL", "AUTO_RTL", "AUTO.RTL"})
 _LAND_MODES = frozenset({"LAND", "AUTO.LAND", "AUTO.PRECLAND"})
 _TAKEOFF_MODES = frozenset({"AUTO.TAKEOFF", "THROW"})
 # ArduCopter's start (commands.start_mission) takes off in GUIDED before switching to AUTO.
 _GUIDED_MODES = frozenset({"GUIDED"})
-
-
-def mode_name(autopilot: int, custom_mode: int) -> str:
-    """The flight mode's name as the autopilot's own ground stations show it.
-
-    >>> mode_name(3, 3), mode_name(3, 6)
-    ('AUTO', 'RTL')
-    >>> mode_name(12, (4 << 16) | (4 << 24)), mode_name(12, 3 << 16)
-    ('AUTO.MISSION', 'POSCTL')
-    >>> mode_name(3, 99), mode_name(0, 7)
-    ('MODE 99', 'MODE 7')
-    """
-    if autopilot == AUTOPILOT_ARDUPILOT:
-        return COPTER_MODES.get(custom_mode, f"MODE {custom_mode}")
-    if autopilot == AUTOPILOT_PX4:
-        main = (custom_mode >> 16) & 0xFF
-        sub = (custom_mode >> 24) & 0xFF
-        main_name = PX4_MAIN_MODES.get(main)
-        if main_name is None:
-            return f"MODE {custom_mode}"
-        subs = {4: PX4_AUTO_SUB_MODES, 3: PX4_POSCTL_SUB_MODES}.get(main)
-        if subs is None or sub == 0:
-            return main_name
-        return f"{main_name}.{subs.get(sub, str(sub))}"
-    return f"MODE {custom_mode}"
 
 
 # --- The plan, as the telemetry needs it -------------------------------------------------------
@@ -631,7 +543,7 @@ class VehicleState:
 
     @property
     def in_mission_mode(self) -> bool:
-        if self.autopilot in (AUTOPILOT_ARDUPILOT, AUTOPILOT_PX4):
+        if self.autopilot is not None and by_mav_autopilot(self.autopilot) is not None:
             return self.mode in _MISSION_MODES
         return True  # an autopilot whose modes we do not know: trust the mission items
 
