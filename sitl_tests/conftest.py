@@ -55,6 +55,30 @@ def _stop(processes: list[subprocess.Popen[bytes]]) -> None:
             p.wait()
 
 
+_SHARED_SITL = ROOT.parent / "shared" / "sitl" / "install"
+
+
+def _unpack_shared_sitl() -> None:
+    """Where the workplace's SITL builds lie beside the checkout and the environment names no
+    binaries, unpack them (cached by the script) and take the variables it prints."""
+    wanted = ("ARDUPILOT_SITL", "ARDUPILOT_DEFAULTS", "PX4_SITL", "PX4_SITL_ETC")
+    if all(os.environ.get(v) for v in wanted) or not _SHARED_SITL.is_file():
+        return
+    cache = Path(tempfile.gettempdir()) / "ftpgcs-sitl"
+    done = subprocess.run(
+        ["sh", str(_SHARED_SITL), str(cache)], capture_output=True, text=True, timeout=300
+    )
+    if done.returncode != 0:
+        return  # the tests then skip, naming the variables
+    for line in done.stdout.splitlines():
+        name, sep, value = line.removeprefix("export ").partition("=")
+        if sep and name in wanted and not os.environ.get(name):
+            os.environ[name] = value.strip("'")
+
+
+_unpack_shared_sitl()
+
+
 def _vehicles() -> int:
     import tomllib
 
