@@ -326,7 +326,14 @@ def _cmd_bench_compare(args: argparse.Namespace) -> int:
     if args.instances < 1:
         raise InputError("--instances must be >= 1")
     out = Path(args.out) if args.out else None
-    print(compare.run(names, instances=args.instances, seed=args.seed, out_dir=out))
+    text = compare.run(
+        names,
+        instances=args.instances,
+        seed=args.seed,
+        out_dir=out,
+        position_error_m=args.position_error,
+    )
+    print(text)
     return 0
 
 
@@ -464,6 +471,13 @@ def build_parser() -> argparse.ArgumentParser:
     bc.add_argument("--instances", type=int, default=20)
     bc.add_argument("--seed", type=int, default=2024)
     bc.add_argument("--out", help="also write compare.csv here")
+    bc.add_argument(
+        "--position-error",
+        type=float,
+        default=2.5,
+        metavar="M",
+        help="robustness margin of the missions compared (default 2.5; 0: the paper's model)",
+    )
     bc.set_defaults(func=_cmd_bench_compare)
     return parser
 

@@ -1,21 +1,32 @@
 """`ftpgcs demo`: the whole job on one machine, with no drone: plan, files, a simulated fleet
-on free loopback ports, upload and verify, start, the live view at a speed-up, the report."""
+on free loopback ports, upload and verify, start, the live view at a speed-up, the report.
+
+``--autopilot sim`` (the default) flies our simulated copters; ``--autopilot ardupilot|px4``
+flies the same demo on real SITL autopilots (``ftpgcs.sim.sitl``), one process per vehicle.
+"""
 
 from __future__ import annotations
 
 import argparse
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 from ftpgcs.console import ProgressBoard
 from ftpgcs.errors import FtpgcsError, InputError
 from ftpgcs.formats.bundle import write_outputs
-from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
+from ftpgcs.link.fleet import HEARTBEAT_WAIT_S, FleetLinks, fleet_targets, upload_fleet
 from ftpgcs.mission import Firmware, planning_problem, scenario_missions
 from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import load_scenario
 
 EXAMPLE = "fig7-n30-m5.toml"
+SIM_SPEEDUP = 20.0
+"""The simulated fleet's default time factor."""
+SITL_SPEEDUP = 5.0
+"""The SITL autopilots' default time factor."""
+SITL_CONNECT_TIMEOUT_S = 60.0
+"""How long the upload waits for a SITL vehicle's first HEARTBEAT (they boot for a while)."""
 
 
 def bundled_example() -> Path:
@@ -34,14 +45,32 @@ def run_demo(args: argparse.Namespace) -> int:
     from ftpgcs.telemetry.listener import default_timeout_s, open_monitor
     from ftpgcs.telemetry.report import format_report, write_report
 
+    from ftpgcs.sim.sitl import SitlFleet
+
+    autopilot = getattr(args, "autopilot", None) or "sim"
+    given_firmware: str | None = args.firmware
+    if autopilot == "sim":
+        firmware = Firmware(given_firmware or Firmware.ARDUPILOT)
+        default_speedup = SIM_SPEEDUP
+    else:
+        if given_firmware is not None and given_firmware != autopilot:
+            raise InputError(
+                f"--firmware {given_firmware} with --autopilot {autopilot}: the missions are "
+                f"for the autopilot that flies them (leave --firmware out)"
+            )
+        firmware = Firmware(autopilot)
+        default_speedup = SITL_SPEEDUP
+    speedup = default_speedup if args.speedup is None else float(args.speedup)
     scenario_path = Path(args.scenario) if args.scenario else bundled_example()
     scenario = load_scenario(scenario_path)
-    firmware = Firmware(args.firmware)
     out = Path(args.out) if args.out else Path(f"ftpgcs-demo-{time.strftime('%Y%m%d-%H%M%S')}")
     if out.exists() and any(out.iterdir()):
         raise InputError(f"--out {out}: exists and is not empty")
     problem = scenario.problem
     m = problem.fleet.vehicles
+    home = (scenario.base.lat_deg, scenario.base.lon_deg, scenario.base.alt_amsl_m)
+    # Checks the environment (the binaries) before anything is planned or written.
+    sitl = None if autopilot == "sim" else SitlFleet(firmware, m, home, speedup=speedup)
 
     print(f"1. planning {scenario.name}: {problem.n} sensors, {m} copters ({firmware})")
     flight_plan = plan(planning_problem(scenario, firmware), args.algorithm)
@@ -54,10 +83,21 @@ def run_demo(args: argparse.Namespace) -> int:
         f"{flight_plan.lower_bound_s:.0f} s; {len(written)} files in {plan_dir}/"
     )
 
-    home = (scenario.base.lat_deg, scenario.base.lon_deg, scenario.base.alt_amsl_m)
-    print(f"2. starting {m} simulated copters on loopback at {args.speedup:g}x speed")
-    with SimFleet(m, home, firmware=firmware, speedup=args.speedup, free_ports=True) as sim:
-        targets = fleet_targets(sim.gcs_urls, m)
+    with ExitStack() as stack:
+        if sitl is None:
+            print(f"2. starting {m} simulated copters on loopback at {speedup:g}x speed")
+            sim = SimFleet(m, home, firmware=firmware, speedup=speedup, free_ports=True)
+            stack.enter_context(sim)
+            targets = fleet_targets(sim.gcs_urls, m)
+            heartbeat_wait_s = HEARTBEAT_WAIT_S
+        else:
+            print(
+                f"2. starting {m} {sitl.label} vehicles (instances "
+                f"{', '.join(map(str, sitl.instances))}) on loopback at {speedup:g}x speed"
+            )
+            stack.enter_context(sitl)
+            targets = fleet_targets(sitl.urls, m, sitl.sysids)
+            heartbeat_wait_s = SITL_CONNECT_TIMEOUT_S
         log_dir = out / "flight"
         with FleetLinks(targets) as links:
             monitor = open_monitor(plan_dir, targets, links, log_dir)
@@ -71,6 +111,7 @@ def run_demo(args: argparse.Namespace) -> int:
                 start=True,
                 takeoff_alt_m=problem.fleet.cruise_alt_m,
                 progress=board.update,
+                heartbeat_wait_s=heartbeat_wait_s,
             )
             failed = [o for o in outcomes if not o.ok]
             if failed:

@@ -10,9 +10,24 @@ message; the CLI prints ``str(error)`` on one line and exits with ``error.exit_c
     └── LinkError               exit 3: a link or a vehicle failed (which one, and why)
         ├── MissionTransferError  an upload or download failed: the vehicle, the step, the ACK
         └── CommandError        a vehicle refused a command or never acknowledged it
+
+Link errors carry a ``kind`` (``Failure``), so that retries decide on what happened rather
+than on the wording of a message.
 """
 
 from __future__ import annotations
+
+from enum import StrEnum
+
+
+class Failure(StrEnum):
+    """What kind of thing went wrong with a vehicle."""
+
+    NO_ANSWER = "no answer"  # it never answered: not there, or not listening on this link
+    REFUSED = "refused"  # it answered no: a MISSION_ACK or COMMAND_ACK code
+    STALLED = "stalled"  # it stopped half-way (replies lost on a lossy link, a restart)
+    MISMATCH = "mismatch"  # what it read back differs from what was sent
+    PROTOCOL = "protocol"  # it broke the protocol (asked for an item that does not exist)
 
 
 class FtpgcsError(Exception):
@@ -80,19 +95,28 @@ class MissionTransferError(LinkError):
     'vehicle 2: upload: vehicle answered MISSION_ACK INVALID_SEQUENCE'
     """
 
-    def __init__(self, sysid: int, step: str, reason: str, ack: str | None = None) -> None:
+    def __init__(
+        self,
+        sysid: int,
+        step: str,
+        reason: str,
+        ack: str | None = None,
+        kind: Failure | None = None,
+    ) -> None:
         self.sysid = sysid
         self.step = step
         self.reason = reason
         self.ack = ack
+        self.kind = kind or (Failure.REFUSED if ack is not None else Failure.STALLED)
         super().__init__(f"vehicle {sysid}: {step}: {reason}")
 
 
 class CommandError(LinkError):
     """A vehicle refused a command, or never acknowledged it."""
 
-    def __init__(self, sysid: int, command: str, reason: str) -> None:
+    def __init__(self, sysid: int, command: str, reason: str, kind: Failure) -> None:
         self.sysid = sysid
         self.command = command
         self.reason = reason
+        self.kind = kind
         super().__init__(f"vehicle {sysid}: {command}: {reason}")

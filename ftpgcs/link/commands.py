@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from ftpgcs.autopilots import StepKind, autopilot
-from ftpgcs.errors import CommandError
+from ftpgcs.errors import CommandError, Failure
 from ftpgcs.items import Firmware
 from ftpgcs.link.transport import (
     AUTOPILOT_COMPID,
@@ -93,10 +93,17 @@ def send_command(
                 return CommandResult(command, result, sends)
             if sends > 1 and took_effect:
                 return CommandResult(command, mavlink.MAV_RESULT_ACCEPTED, sends)
-            raise CommandError(link.sysid, command_name(command), f"refused: {result_name(result)}")
+            raise CommandError(
+                link.sysid,
+                command_name(command),
+                f"refused: {result_name(result)}",
+                Failure.REFUSED,
+            )
     if accept_unacknowledged:
         return CommandResult(command, -1, sends)
-    raise CommandError(link.sysid, command_name(command), f"no COMMAND_ACK after {sends} sends")
+    raise CommandError(
+        link.sysid, command_name(command), f"no COMMAND_ACK after {sends} sends", Failure.NO_ANSWER
+    )
 
 
 def _arm(link: Link, clock: Clock) -> None:
@@ -106,7 +113,7 @@ def _arm(link: Link, clock: Clock) -> None:
             send_command(link, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), clock)
             return
         except CommandError as error:
-            if "refused" not in error.reason or clock.now() > deadline:
+            if error.kind is not Failure.REFUSED or clock.now() > deadline:
                 raise
             _drain(link, clock, ARM_RETRY_S)  # pre-arm checks still failing: try again
 

@@ -11,7 +11,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from ftpgcs.errors import InputError, LinkError, MissionTransferError
+from ftpgcs.errors import Failure, InputError, LinkError, MissionTransferError
 from ftpgcs.link.connection import LinkUrl
 from ftpgcs.link.fleet import VehicleTarget
 from ftpgcs.link.mission_protocol import TransferResult, differences
@@ -128,7 +128,9 @@ class MavsdkBackend:
             ) from None
         problems = differences(mission.items, read, self.firmware)
         if problems:
-            raise MissionTransferError(target.sysid, "verify", "; ".join(problems[:3]))
+            raise MissionTransferError(
+                target.sysid, "verify", "; ".join(problems[:3]), kind=Failure.MISMATCH
+            )
         return TransferResult(
             target.sysid, len(mission.items), True, len(mission.items), time.monotonic() - start
         )

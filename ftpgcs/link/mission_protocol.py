@@ -39,7 +39,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from ftpgcs.autopilots import autopilot
-from ftpgcs.errors import MissionTransferError
+from ftpgcs.errors import Failure, MissionTransferError
 from ftpgcs.items import Firmware, MissionItem
 from ftpgcs.link.transport import (
     AUTOPILOT_COMPID,
@@ -168,6 +168,7 @@ def upload(
                             "upload",
                             f"no answer to MISSION_COUNT ({RETRIES} retries); is the vehicle "
                             "there?",
+                            kind=Failure.NO_ANSWER,
                         )
                     link.send(count)
                     continue
@@ -189,7 +190,10 @@ def upload(
                 seq = int(reply.seq)
                 if not 0 <= seq < n:
                     raise MissionTransferError(
-                        sysid, "upload", f"vehicle asked for item {seq} of {n}"
+                        sysid,
+                        "upload",
+                        f"vehicle asked for item {seq} of {n}",
+                        kind=Failure.PROTOCOL,
                     )
                 link.send(_item_message(sysid, items[seq]))
                 sends += 1
@@ -249,7 +253,9 @@ def download(link: Link, clock: Clock | None = None) -> list[MissionItem]:
             count = int(reply.count)
             break
     if count is None:
-        raise MissionTransferError(sysid, "download", "no MISSION_COUNT for MISSION_REQUEST_LIST")
+        raise MissionTransferError(
+            sysid, "download", "no MISSION_COUNT for MISSION_REQUEST_LIST", kind=Failure.NO_ANSWER
+        )
     items: list[MissionItem] = []
     for seq in range(count):
         request = encoder.mission_request_int_encode(sysid, AUTOPILOT_COMPID, seq, MISSION_TYPE)
@@ -333,7 +339,7 @@ uploads are not atomic). A refusal or a vehicle that never answers is not tried 
 
 
 def _worth_retrying(error: MissionTransferError) -> bool:
-    return error.ack is None and "no answer to MISSION_COUNT" not in error.reason
+    return error.kind in (Failure.STALLED, Failure.MISMATCH, Failure.PROTOCOL)
 
 
 def put_mission(
@@ -357,6 +363,7 @@ def put_mission(
                         error.step,
                         f"{error.reason} (after {attempt} attempts)",
                         ack=error.ack,
+                        kind=error.kind,
                     )
                 raise error from None
             continue
@@ -394,7 +401,9 @@ def _transfer(
         shown = "; ".join(problems[:3]) + (
             f"; and {len(problems) - 3} more" if len(problems) > 3 else ""
         )
-        raise MissionTransferError(link.sysid, "verify", f"read back differs: {shown}")
+        raise MissionTransferError(
+            link.sysid, "verify", f"read back differs: {shown}", kind=Failure.MISMATCH
+        )
     return TransferResult(
         link.sysid, len(items), sent.acknowledged, sent.item_sends, clock.now() - start
     )

@@ -1,0 +1,287 @@
+"""Real autopilot simulators (ArduCopter SITL, PX4 SITL with SIH) for a fleet, on loopback.
+
+``SitlFleet(firmware, vehicles, home)`` starts one autopilot process per vehicle, each in its
+own fresh temporary working directory (ArduCopter keeps ``eeprom.bin`` there, PX4 its
+parameters and its mission store, ``dataman``: two instances in one directory overwrite each
+other's missions), and stops them all and removes the directories when its ``with`` block ends.
+
+- ArduCopter instance I: ``arducopter --wipe --model quad --speedup S --sysid I --defaults
+  $ARDUPILOT_DEFAULTS -I I --home LAT,LON,ALT,0``, reached at ``tcp:127.0.0.1:5760+10I``,
+  sysid I. By default vehicle K is instance K.
+- PX4 instance N: ``px4 -i N -d $PX4_SITL_ETC`` with ``PX4_SIM_MODEL=sihsim_quadx``,
+  ``PX4_SIMULATOR=sihsim``, ``PX4_SIM_SPEED_FACTOR``, ``PX4_HOME_LAT/LON/ALT``, reached at
+  ``udpin:127.0.0.1:14540+N``, sysid N+1. By default vehicle K is instance K-1.
+
+So by default vehicle K is sysid K on both firmwares. ``first_instance`` shifts the instances
+(and with them the ports and the sysids): pass ``sysids`` on to
+``ftpgcs.link.fleet.fleet_targets(urls, m, sysids)`` (or ``--sysids``).
+
+The fleet does not wait for the vehicles to be ready: the upload waits for their HEARTBEATs
+(give it a generous connect timeout, e.g. 60 s), and arming retries while pre-arm checks fail.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+from ftpgcs.errors import InputError, LinkError
+from ftpgcs.items import Firmware
+
+STOP_WAIT_S = 10.0
+"""How long the processes get to end after SIGTERM before they are killed."""
+SETTLE_S = 1.5
+"""How long after the start a process that exits counts as having exited at once."""
+LOG_NAME = "sitl.log"
+
+_ARDUPILOT_BASE_PORT = 5760  # instance I serves MAVLink (SERIAL0) on TCP 5760 + 10 I
+_PX4_BASE_PORT = 14540  # instance N sends its onboard stream to UDP 14540 + N
+
+
+def _hint() -> str:
+    """How to set the variables, where the workplace's SITL builds lie beside the checkout."""
+    here = Path(__file__).resolve().parents
+    install = here[3] / "shared" / "sitl" / "install" if len(here) > 3 else None
+    if install is not None and install.is_file():
+        return f'; eval "$({install})" does it here'
+    return ""
+
+
+@dataclass(frozen=True)
+class _Process:
+    vehicle: int
+    instance: int
+    cwd: Path
+    popen: subprocess.Popen[bytes]
+    log: IO[bytes]
+
+
+class SitlFleet:
+    """``vehicles`` SITL autopilots of one ``firmware``, booted at ``home`` (lat, lon, alt AMSL).
+
+    A context manager (``start`` / ``stop`` too). The constructor checks the environment
+    (InputError naming the missing variables) and starts nothing.
+    """
+
+    def __init__(
+        self,
+        firmware: Firmware | str,
+        vehicles: int,
+        home: tuple[float, float, float],
+        *,
+        speedup: float = 5.0,
+        first_instance: int | None = None,
+        settle_s: float = SETTLE_S,
+    ) -> None:
+        try:
+            self.firmware = Firmware(firmware)
+        except ValueError:
+            raise InputError(
+                f"SITL firmware {firmware!r}: expected one of "
+                + ", ".join(f.value for f in Firmware)
+            ) from None
+        if vehicles < 1:
+            raise InputError(f"a SITL fleet needs at least 1 vehicle, got {vehicles}")
+        if not speedup > 0.0:
+            raise InputError(f"SITL speed-up must be > 0, got {speedup}")
+        self.vehicles = vehicles
+        self.home = home
+        self._speedup = float(speedup)
+        self.settle_s = settle_s
+        default_first = 1 if self.firmware is Firmware.ARDUPILOT else 0
+        first = default_first if first_instance is None else first_instance
+        self.instances = list(range(first, first + vehicles))
+        if first < 0 or self._port(self.instances[-1]) > 65535 or self._sysid(first) < 1:
+            raise InputError(f"SITL first instance {first}: out of range for {vehicles} vehicles")
+        if self.firmware is Firmware.ARDUPILOT:
+            self._binary, self._defaults = self._ardupilot_env()
+        else:
+            self._binary, self._etc = self._px4_env()
+        self._processes: list[_Process] = []
+        self._workdir: Path | None = None
+
+    # -- the environment ----------------------------------------------------------------------
+
+    @staticmethod
+    def _ardupilot_env() -> tuple[Path, Path]:
+        binary = os.environ.get("ARDUPILOT_SITL")
+        defaults = os.environ.get("ARDUPILOT_DEFAULTS")
+        missing = [
+            n for n, v in (("ARDUPILOT_SITL", binary), ("ARDUPILOT_DEFAULTS", defaults)) if not v
+        ]
+        if missing or binary is None or defaults is None:
+            raise InputError(
+                f"ArduPilot SITL: {' and '.join(missing)} not set: set ARDUPILOT_SITL (the "
+                "arducopter binary) and ARDUPILOT_DEFAULTS (copter.parm)" + _hint()
+            )
+        return _existing("ARDUPILOT_SITL", binary), _existing("ARDUPILOT_DEFAULTS", defaults)
+
+    @staticmethod
+    def _px4_env() -> tuple[Path, Path]:
+        binary = os.environ.get("PX4_SITL")
+        etc = os.environ.get("PX4_SITL_ETC")
+        missing = [n for n, v in (("PX4_SITL", binary), ("PX4_SITL_ETC", etc)) if not v]
+        if missing or binary is None or etc is None:
+            raise InputError(
+                f"PX4 SITL: {' and '.join(missing)} not set: set PX4_SITL (the px4 binary of a "
+                "SIH build) and PX4_SITL_ETC (its etc folder)" + _hint()
+            )
+        return _existing("PX4_SITL", binary), _existing("PX4_SITL_ETC", etc)
+
+    # -- where the vehicles are ---------------------------------------------------------------
+
+    def _port(self, instance: int) -> int:
+        if self.firmware is Firmware.ARDUPILOT:
+            return _ARDUPILOT_BASE_PORT + 10 * instance
+        return _PX4_BASE_PORT + instance
+
+    def _sysid(self, instance: int) -> int:
+        return instance if self.firmware is Firmware.ARDUPILOT else instance + 1
+
+    @property
+    def urls(self) -> list[str]:
+        """Where a ground station reaches each vehicle, in vehicle order."""
+        scheme = "tcp" if self.firmware is Firmware.ARDUPILOT else "udpin"
+        return [f"{scheme}:127.0.0.1:{self._port(i)}" for i in self.instances]
+
+    @property
+    def sysids(self) -> list[int]:
+        """Each vehicle's system id, in vehicle order."""
+        return [self._sysid(i) for i in self.instances]
+
+    @property
+    def speedup(self) -> float:
+        return self._speedup
+
+    @property
+    def label(self) -> str:
+        """``ArduCopter SITL`` or ``PX4 SITL``, for messages."""
+        return "ArduCopter SITL" if self.firmware is Firmware.ARDUPILOT else "PX4 SITL"
+
+    @property
+    def pids(self) -> list[int]:
+        return [p.popen.pid for p in self._processes]
+
+    # -- starting and stopping ----------------------------------------------------------------
+
+    def _command(self, instance: int) -> tuple[list[str], dict[str, str] | None]:
+        lat, lon, alt = self.home
+        if self.firmware is Firmware.ARDUPILOT:
+            cmd = [
+                str(self._binary),
+                "--wipe",
+                "--model",
+                "quad",
+                "--speedup",
+                f"{self._speedup:g}",
+                "--sysid",
+                str(self._sysid(instance)),
+                "--defaults",
+                str(self._defaults),
+                "-I",
+                str(instance),
+                "--home",
+                f"{lat!r},{lon!r},{alt!r},0",
+            ]
+            return cmd, None
+        env = dict(
+            os.environ,
+            PX4_SIM_MODEL="sihsim_quadx",
+            PX4_SIMULATOR="sihsim",
+            PX4_SIM_SPEED_FACTOR=f"{self._speedup:g}",
+            PX4_HOME_LAT=repr(lat),
+            PX4_HOME_LON=repr(lon),
+            PX4_HOME_ALT=repr(alt),
+        )
+        return [str(self._binary), "-i", str(instance), "-d", str(self._etc)], env
+
+    def start(self) -> SitlFleet:
+        if self._processes:
+            raise RuntimeError("this SITL fleet is already running")
+        try:
+            self._workdir = Path(tempfile.mkdtemp(prefix=f"ftpgcs-sitl-{self.firmware}-"))
+            for k, instance in enumerate(self.instances, start=1):
+                cwd = self._workdir / f"vehicle-{k}"
+                cwd.mkdir()
+                cmd, env = self._command(instance)
+                log = (cwd / LOG_NAME).open("wb")
+                try:
+                    popen = subprocess.Popen(
+                        cmd, cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=log
+                    )
+                except OSError as error:
+                    log.close()
+                    raise LinkError(
+                        f"{self.label} vehicle {k} (instance {instance}): cannot start "
+                        f"{cmd[0]}: {error}"
+                    ) from None
+                self._processes.append(_Process(k, instance, cwd, popen, log))
+            self._check_alive()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def _check_alive(self) -> None:
+        """A LinkError naming the first process that exits within ``settle_s`` of the start."""
+        deadline = time.monotonic() + self.settle_s
+        while True:
+            for p in self._processes:
+                code = p.popen.poll()
+                if code is not None:
+                    raise LinkError(
+                        f"{self.label} vehicle {p.vehicle} (instance {p.instance}) exited at "
+                        f"once with status {code}{_last_line(p)}"
+                    )
+            if time.monotonic() >= deadline:
+                return
+            time.sleep(0.1)
+
+    def stop(self) -> None:
+        """SIGTERM every process, wait up to STOP_WAIT_S, SIGKILL the rest; remove the dirs."""
+        processes, self._processes = self._processes, []
+        for p in processes:
+            if p.popen.poll() is None:
+                p.popen.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + STOP_WAIT_S
+        for p in processes:
+            try:
+                p.popen.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.popen.kill()
+                p.popen.wait()
+            p.log.close()
+        if self._workdir is not None:
+            shutil.rmtree(self._workdir, ignore_errors=True)
+            self._workdir = None
+
+    def __enter__(self) -> SitlFleet:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def _existing(name: str, value: str) -> Path:
+    path = Path(value)
+    if not path.exists():
+        raise InputError(f"{name}={value}: no such file or directory")
+    return path
+
+
+def _last_line(p: _Process) -> str:
+    """``: <its last line of output>``, if it wrote any."""
+    p.log.flush()
+    try:
+        lines = (p.cwd / LOG_NAME).read_text(errors="replace").splitlines()
+    except OSError:
+        return ""
+    last = next((line.strip() for line in reversed(lines) if line.strip()), "")
+    return f": {last[:200]}" if last else ""
