@@ -337,6 +337,39 @@ def _cmd_bench_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_sitl(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import sitl
+
+    firmwares = list(Firmware) if args.firmware == "both" else [Firmware(args.firmware)]
+    scenarios = [Path(s) for s in args.scenario] if args.scenario else sitl.default_scenarios()
+    missing = [str(s) for s in scenarios if not s.is_file()]
+    if missing:
+        raise InputError(f"--scenario {', '.join(missing)}: no such file")
+    if not args.speedup > 0:
+        raise InputError(f"--speedup must be > 0, got {args.speedup:g}")
+    out = Path(args.out)
+    rows, csv_path = sitl.run(
+        firmwares,
+        scenarios,
+        out,
+        speedup=args.speedup,
+        first_instance=args.first_instance,
+        echo=lambda line: print(line, flush=True),
+    )
+    print(sitl.format_table(rows))
+    print(f"wrote {csv_path}")
+    failures = sitl.failures(rows)
+    for why in failures:
+        print(f"FAIL: {why}")
+    if failures:
+        return 1
+    print(
+        f"every run exited 0, collected every sensor's data and flew within "
+        f"{sitl.TOLERANCE:.0%} of its expected time"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ftpgcs.planning.solve import ALGORITHMS
 
@@ -394,8 +427,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("scenario", nargs="?", help="scenario (default: missions/fig7-n30-m5.toml)")
     demo.add_argument("--out", help="output directory (default: ftpgcs-demo-TIME)")
-    demo.add_argument("--speedup", type=float, default=20.0, help="simulated time factor (20)")
-    demo.add_argument("--firmware", default="ardupilot", choices=["ardupilot", "px4"])
+    demo.add_argument(
+        "--autopilot",
+        default="sim",
+        choices=["sim", "ardupilot", "px4"],
+        help="who flies: our simulated copters (default), or ArduCopter / PX4 SITL, one process "
+        "per vehicle (set ARDUPILOT_SITL + ARDUPILOT_DEFAULTS, or PX4_SITL + PX4_SITL_ETC)",
+    )
+    demo.add_argument(
+        "--speedup",
+        type=float,
+        default=None,
+        help="simulated time factor (default 20 for sim, 5 for SITL)",
+    )
+    demo.add_argument(
+        "--firmware",
+        default=None,
+        choices=["ardupilot", "px4"],
+        help="missions for, and with sim flying like, this firmware (default ardupilot; with "
+        "a SITL autopilot, that autopilot)",
+    )
     demo.add_argument("--algorithm", default="ftpm", choices=sorted(ALGORITHMS))
     demo.add_argument("--timeout", type=float, help="give up after S seconds of flight")
     demo.set_defaults(func=_cmd_demo)
@@ -479,6 +530,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="robustness margin of the missions compared (default 2.5; 0: the paper's model)",
     )
     bc.set_defaults(func=_cmd_bench_compare)
+    bs = bsub.add_parser(
+        "sitl", help="fly the SITL fields on ArduPilot / PX4 SITL: flown against expected time"
+    )
+    bs.add_argument("--firmware", default="both", choices=["ardupilot", "px4", "both"])
+    bs.add_argument(
+        "--scenario",
+        action="append",
+        metavar="FILE",
+        help="a field to fly (repeatable; default sitl_tests/data/e2e.toml and transit.toml)",
+    )
+    bs.add_argument("--out", default="bench-sitl", help="run directories and sitl.csv")
+    bs.add_argument("--speedup", type=float, default=5.0, help="SITL time factor (default 5)")
+    bs.add_argument(
+        "--first-instance",
+        type=int,
+        metavar="N",
+        help="SITL instance of vehicle 1 (default: ArduPilot 1, PX4 0, so vehicle K is sysid K)",
+    )
+    bs.set_defaults(func=_cmd_bench_sitl)
     return parser
 
 

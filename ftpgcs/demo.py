@@ -42,10 +42,9 @@ def bundled_example() -> Path:
 
 def run_demo(args: argparse.Namespace) -> int:
     from ftpgcs.sim.fleet import SimFleet
+    from ftpgcs.sim.sitl import SitlFleet
     from ftpgcs.telemetry.listener import default_timeout_s, open_monitor
     from ftpgcs.telemetry.report import format_report, write_report
-
-    from ftpgcs.sim.sitl import SitlFleet
 
     autopilot = getattr(args, "autopilot", None) or "sim"
     given_firmware: str | None = args.firmware

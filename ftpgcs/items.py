@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
+from typing import Any
 
 import numpy as np
 
@@ -56,6 +57,25 @@ POSITIONAL = frozenset(
 )
 
 
+WIRE_FIELDS = (
+    "seq",
+    "frame",
+    "command",
+    "current",
+    "autocontinue",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+    "mission_type",
+)
+"""MISSION_ITEM_INT's fields in its own order, which pymavlink's encoder and MAVSDK's
+MissionRaw item share (after the target ids)."""
+
+
 @dataclass(frozen=True)
 class MissionItem:
     """One MISSION_ITEM_INT: x, y are degrees * 1e7, z metres (frame says from where)."""
@@ -90,6 +110,36 @@ class MissionItem:
     @property
     def params(self) -> tuple[float, float, float, float]:
         return (self.param1, self.param2, self.param3, self.param4)
+
+    def wire(self) -> tuple[Any, ...]:
+        """The fields in MISSION_ITEM_INT's order (``WIRE_FIELDS``)."""
+        return tuple(getattr(self, name) for name in WIRE_FIELDS)
+
+    @classmethod
+    def from_wire(cls, message: Any) -> MissionItem:
+        """From anything with MISSION_ITEM_INT's field names: a pymavlink MISSION_ITEM_INT,
+        MAVSDK's MissionRaw item. (A float MISSION_ITEM says degrees: see its caller.)"""
+        def number(name: str) -> float:
+            return float(getattr(message, name, 0))
+
+        def whole(name: str) -> int:
+            return int(getattr(message, name, 0))
+
+        return cls(
+            whole("seq"),
+            whole("frame"),
+            whole("command"),
+            whole("current"),
+            whole("autocontinue"),
+            number("param1"),
+            number("param2"),
+            number("param3"),
+            number("param4"),
+            whole("x"),
+            whole("y"),
+            number("z"),
+            whole("mission_type"),
+        )
 
 
 def home_item(lat_deg: float, lon_deg: float, alt_amsl_m: float) -> MissionItem:

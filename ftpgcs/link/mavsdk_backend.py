@@ -79,24 +79,7 @@ class MavsdkBackend:
 
         start = time.monotonic()
         plugin = MissionRaw(self._system(target))
-        raw = [
-            RawItem(
-                i.seq,
-                i.frame,
-                i.command,
-                i.current,
-                i.autocontinue,
-                i.param1,
-                i.param2,
-                i.param3,
-                i.param4,
-                i.x,
-                i.y,
-                i.z,
-                i.mission_type,
-            )
-            for i in mission.items
-        ]
+        raw = [RawItem(*i.wire()) for i in mission.items]
         try:
             plugin.upload_mission(raw)
         except MissionRawError as error:
@@ -104,24 +87,7 @@ class MavsdkBackend:
                 target.sysid, "upload", f"MAVSDK: {error.result.name}", ack=error.result.name
             ) from None
         try:
-            read = [
-                MissionItem(
-                    r.seq,
-                    r.frame,
-                    r.command,
-                    r.current,
-                    r.autocontinue,
-                    r.param1,
-                    r.param2,
-                    r.param3,
-                    r.param4,
-                    r.x,
-                    r.y,
-                    r.z,
-                    r.mission_type,
-                )
-                for r in plugin.download_mission()
-            ]
+            read = [MissionItem.from_wire(r) for r in plugin.download_mission()]
         except MissionRawError as error:
             raise MissionTransferError(
                 target.sysid, "download", f"MAVSDK: {error.result.name}"

@@ -36,7 +36,7 @@ and new items mixed.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import Failure, MissionTransferError
@@ -116,23 +116,7 @@ class UploadResult:
 
 
 def _item_message(sysid: int, item: MissionItem) -> Message:
-    return encoder.mission_item_int_encode(
-        sysid,
-        AUTOPILOT_COMPID,
-        item.seq,
-        item.frame,
-        item.command,
-        item.current,
-        item.autocontinue,
-        item.param1,
-        item.param2,
-        item.param3,
-        item.param4,
-        item.x,
-        item.y,
-        item.z,
-        MISSION_TYPE,
-    )
+    return encoder.mission_item_int_encode(sysid, AUTOPILOT_COMPID, *item.wire())
 
 
 def upload(
@@ -296,23 +280,10 @@ def _expect(
 
 
 def _from_message(message: Message) -> MissionItem:
-    x, y = message.x, message.y
+    item = MissionItem.from_wire(message)
     if message.get_type() == "MISSION_ITEM":  # float degrees: as close as it can say
-        x, y = round(x * 1e7), round(y * 1e7)
-    return MissionItem(
-        int(message.seq),
-        int(message.frame),
-        int(message.command),
-        int(message.current),
-        int(message.autocontinue),
-        float(message.param1),
-        float(message.param2),
-        float(message.param3),
-        float(message.param4),
-        int(x),
-        int(y),
-        float(message.z),
-    )
+        return replace(item, x=round(message.x * 1e7), y=round(message.y * 1e7))
+    return item
 
 
 def differences(

@@ -167,7 +167,13 @@ class SitlFleet:
 
     @property
     def pids(self) -> list[int]:
+        """The running processes' ids, in vehicle order (empty when stopped)."""
         return [p.popen.pid for p in self._processes]
+
+    @property
+    def workdir(self) -> Path | None:
+        """The temporary directory holding each vehicle's working directory, while running."""
+        return self._workdir
 
     # -- starting and stopping ----------------------------------------------------------------
 
