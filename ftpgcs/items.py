@@ -119,6 +119,7 @@ class MissionItem:
     def from_wire(cls, message: Any) -> MissionItem:
         """From anything with MISSION_ITEM_INT's field names: a pymavlink MISSION_ITEM_INT,
         MAVSDK's MissionRaw item. (A float MISSION_ITEM says degrees: see its caller.)"""
+
         def number(name: str) -> float:
             return float(getattr(message, name, 0))
 

@@ -116,6 +116,11 @@ class ArduCopter(Autopilot):
     altitude_resolution_m: ClassVar[float] = 0.01
     vertical_speed_items: ClassVar[bool] = True
     waypoint_acceptance_param2: ClassVar[bool] = False
+    mission_modes: ClassVar[frozenset[str]] = frozenset({"AUTO"})
+    return_modes: ClassVar[frozenset[str]] = frozenset({"RTL", "SMART_RTL", "AUTO_RTL"})
+    land_modes: ClassVar[frozenset[str]] = frozenset({"LAND"})
+    takeoff_modes: ClassVar[frozenset[str]] = frozenset({"THROW"})
+    start_modes: ClassVar[frozenset[str]] = frozenset({"GUIDED"})
 
     def stored(self, item: MissionItem) -> MissionItem:
         p1, p2, p3, p4 = item.params

@@ -68,6 +68,13 @@ class Autopilot(ABC):
     """Whether DO_CHANGE_SPEED's climb and descent types set its vertical speeds."""
     waypoint_acceptance_param2: ClassVar[bool]
     """Whether it honours NAV_WAYPOINT param2 (the item's own acceptance radius)."""
+    mission_modes: ClassVar[frozenset[str]]
+    """Mode names (as ``mode_name`` gives them) in which it flies the uploaded mission."""
+    return_modes: ClassVar[frozenset[str]]
+    land_modes: ClassVar[frozenset[str]]
+    takeoff_modes: ClassVar[frozenset[str]]
+    start_modes: ClassVar[frozenset[str]] = frozenset()
+    """Modes its start sequence takes off in before the mission (ArduCopter: GUIDED)."""
 
     def params(self, overrides: dict[str, float] | None = None) -> AutopilotParams:
         """Its defaults with a scenario's [autopilot] overrides in place."""

@@ -101,6 +101,10 @@ class Px4(Autopilot):
     # vehicle's own NAV_ACC_RAD (10 m on airframes without the multicopter defaults) cannot
     # make it cut corners wider than the plan allows for.
     waypoint_acceptance_param2: ClassVar[bool] = True
+    mission_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.MISSION"})
+    return_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.RTL"})
+    land_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.LAND", "AUTO.PRECLAND"})
+    takeoff_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.TAKEOFF"})
 
     def stored(self, item: MissionItem) -> MissionItem:
         p1, p2, p3, p4 = (_f32(p) for p in item.params)

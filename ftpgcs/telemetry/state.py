@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from ftpgcs.autopilots import by_mav_autopilot, mode_name
+from ftpgcs.autopilots import Autopilot, by_mav_autopilot, mode_name
 from ftpgcs.geodesy import LocalFrame
 from ftpgcs.mission import Firmware, MavCmd, MavFrame, Mission, MissionItem
 from ftpgcs.planning.plan import FlightPlan, Point
@@ -41,14 +41,6 @@ LANDED_STATE_NAME = {0: "undefined", 1: "on ground", 2: "in air", 3: "taking off
 
 MISSION_STATE_COMPLETE = 5
 _UINT16_MAX = 65535
-
-_MISSION_MODES = frozenset({"AUTO", "AUTO.MISSION"})
-_RETURN_MODES = frozenset({"RTL", "SMART_RTL", "AUTO_RTL", "AUTO.RTL"})
-_LAND_MODES = frozenset({"LAND", "AUTO.LAND", "AUTO.PRECLAND"})
-_TAKEOFF_MODES = frozenset({"AUTO.TAKEOFF", "THROW"})
-# ArduCopter's start (commands.start_mission) takes off in GUIDED before switching to AUTO.
-_GUIDED_MODES = frozenset({"GUIDED"})
-
 
 # --- The plan, as the telemetry needs it -------------------------------------------------------
 
@@ -542,9 +534,15 @@ class VehicleState:
         return self.first_heard_s is not None
 
     @property
+    def pilot(self) -> Autopilot | None:
+        """The firmware its HEARTBEAT names, if it is one we know."""
+        return None if self.autopilot is None else by_mav_autopilot(self.autopilot)
+
+    @property
     def in_mission_mode(self) -> bool:
-        if self.autopilot is not None and by_mav_autopilot(self.autopilot) is not None:
-            return self.mode in _MISSION_MODES
+        pilot = self.pilot
+        if pilot is not None:
+            return self.mode in pilot.mission_modes
         return True  # an autopilot whose modes we do not know: trust the mission items
 
     @property
@@ -606,13 +604,16 @@ class VehicleState:
             return Phase.UNKNOWN
         if not self.in_air:
             return Phase.ON_GROUND
-        mode = self.mode
-        if mode in _RETURN_MODES:
-            return Phase.LAND if self.landed_state == LANDED_LANDING else Phase.RETURN
-        if mode in _LAND_MODES:
-            return Phase.LAND
-        if mode in _TAKEOFF_MODES or (mode in _GUIDED_MODES and not self.been_in_mission_mode):
-            return Phase.TAKEOFF
+        mode, pilot = self.mode, self.pilot
+        if pilot is not None:
+            if mode in pilot.return_modes:
+                return Phase.LAND if self.landed_state == LANDED_LANDING else Phase.RETURN
+            if mode in pilot.land_modes:
+                return Phase.LAND
+            if mode in pilot.takeoff_modes or (
+                mode in pilot.start_modes and not self.been_in_mission_mode
+            ):
+                return Phase.TAKEOFF
         if not self.in_mission_mode:
             return Phase.OFF_MISSION
         return self._mission_phase()
