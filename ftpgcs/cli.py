@@ -225,10 +225,10 @@ def _why_short(
     i: int, drawn: Evaluation, edge: Evaluation, corner: Evaluation, e: float, a: float
 ) -> str:
     """Which part of the robustness model takes sensor i's data away."""
-    if drawn.fraction[i] < 1.0 - 1e-9:
+    if i in drawn.short:
         return f"only {drawn.fraction[i]:.1%} even as drawn, at the missions' speeds"
-    edge_short = edge.fraction[i] < 1.0 - 1e-9
-    corner_short = corner.fraction[i] < 1.0 - 1e-9
+    edge_short = i in edge.short
+    corner_short = i in corner.short
     if edge_short and not corner_short:
         return f"the track runs too close to its disk's edge: {e:g} m of position error loses it"
     if corner_short and not edge_short:

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind
@@ -21,8 +21,16 @@ from ftpgcs.planning.radio import leg_data
 FloatArray = NDArray[np.float64]
 
 # Collected data may fall short of V by rounding only: a relative 1e-9.
-_DATA_TOL = 1e-9
+DATA_TOLERANCE = 1e-9
 _ALT_TOL_M = 1e-6
+
+
+def collected_mask(total: ArrayLike, required: ArrayLike) -> NDArray[np.bool_]:
+    """Which sensors' data is all in: THE test of "collected", for plans, missions, files and
+    flown tracks alike (a relative DATA_TOLERANCE allows for float rounding only)."""
+    got = np.asarray(total, dtype=float)
+    need = np.asarray(required, dtype=float)
+    return np.asarray(got >= need * (1.0 - DATA_TOLERANCE))
 
 
 @dataclass(frozen=True)
@@ -44,8 +52,7 @@ class Evaluation:
     @property
     def short(self) -> list[int]:
         """Indices of sensors whose data is not all collected."""
-        need = self.required * (1.0 - _DATA_TOL)
-        return [int(i) for i in np.flatnonzero(self.total < need)]
+        return [int(i) for i in np.flatnonzero(~collected_mask(self.total, self.required))]
 
     @property
     def all_collected(self) -> bool:

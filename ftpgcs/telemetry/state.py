@@ -17,6 +17,7 @@ from scipy.spatial import cKDTree
 from ftpgcs.autopilots import Autopilot, by_mav_autopilot, mode_name
 from ftpgcs.geodesy import LocalFrame
 from ftpgcs.mission import Firmware, MavCmd, MavFrame, Mission, MissionItem
+from ftpgcs.planning.evaluate import collected_mask
 from ftpgcs.planning.plan import FlightPlan, Point
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.radio import leg_data
@@ -156,8 +157,6 @@ about 0.6 % further for the paper's radio: the estimate stays close to the model
 MAX_GAP_S = 5.0
 """Between two position samples further apart than this, nothing is counted: over a
 telemetry gap we do not know where the vehicle was, and the estimate must not guess high."""
-DATA_TOLERANCE = 1e-9
-"""A sensor counts as collected when the estimate is within this fraction of V (as evaluate)."""
 
 
 class DataTally:
@@ -232,9 +231,8 @@ def fleet_collected(per_vehicle: Iterable[Sequence[float] | FloatArray], n: int)
 
 
 def collected_sensors(total: Sequence[float] | FloatArray, required: FloatArray) -> list[int]:
-    """Indices of the sensors whose data is all in (to DATA_TOLERANCE)."""
-    got = np.asarray(total, dtype=float)
-    return [int(i) for i in np.flatnonzero(got >= required * (1.0 - DATA_TOLERANCE))]
+    """Indices of the sensors whose data is all in (``collected_mask``, as the evaluator)."""
+    return [int(i) for i in np.flatnonzero(collected_mask(total, required))]
 
 
 # --- One vehicle's state -----------------------------------------------------------------------
