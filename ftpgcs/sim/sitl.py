@@ -18,6 +18,8 @@ So by default vehicle K is sysid K on both firmwares. ``first_instance`` shifts 
 
 The fleet does not wait for the vehicles to be ready: the upload waits for their HEARTBEATs
 (give it a generous connect timeout, e.g. 60 s), and arming retries while pre-arm checks fail.
+``start`` only watches the processes for a moment (``settle_s``: 1.5 s for ArduCopter, PX4's
+8 s boot for PX4), so that one that exits at once is a LinkError naming it.
 """
 
 from __future__ import annotations
@@ -37,8 +39,13 @@ from ftpgcs.items import Firmware
 
 STOP_WAIT_S = 10.0
 """How long the processes get to end after SIGTERM before they are killed."""
-SETTLE_S = 1.5
-"""How long after the start a process that exits counts as having exited at once."""
+SETTLE_S = {"ardupilot": 1.5, "px4": 8.0}
+"""How long ``start`` watches the new processes (one that exits meanwhile exited at once).
+
+PX4 gets the boot time that the sitl_tests fixture gives it (ready 5-8 s after start): here,
+once in three demo runs, a mission uploaded to PX4 during its first seconds (at a 5x speed-up,
+beside other simulators) was answered MISSION_ACK ERROR.
+"""
 LOG_NAME = "sitl.log"
 
 _ARDUPILOT_BASE_PORT = 5760  # instance I serves MAVLink (SERIAL0) on TCP 5760 + 10 I
@@ -78,7 +85,7 @@ class SitlFleet:
         *,
         speedup: float = 5.0,
         first_instance: int | None = None,
-        settle_s: float = SETTLE_S,
+        settle_s: float | None = None,
     ) -> None:
         try:
             self.firmware = Firmware(firmware)
@@ -94,7 +101,7 @@ class SitlFleet:
         self.vehicles = vehicles
         self.home = home
         self._speedup = float(speedup)
-        self.settle_s = settle_s
+        self.settle_s = SETTLE_S[self.firmware.value] if settle_s is None else settle_s
         default_first = 1 if self.firmware is Firmware.ARDUPILOT else 0
         first = default_first if first_instance is None else first_instance
         self.instances = list(range(first, first + vehicles))
