@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from ftpgcs.errors import MissionTransferError
 from ftpgcs.link.mission_protocol import (
     FIRST_REPLY_S,
-    NO_SPACE_RETRY_S,
+    BUSY_RETRIES,
+    BUSY_RETRY_S,
     RETRIES,
     TRANSFER_ATTEMPTS,
     differences,
@@ -175,7 +176,7 @@ def test_dead_vehicle_fails_after_five_retries_of_the_count() -> None:
     ("where", "code", "name"),
     [
         ("count", mavlink.MAV_MISSION_DENIED, "DENIED"),
-        ("count", mavlink.MAV_MISSION_ERROR, "ERROR"),
+        ("final", mavlink.MAV_MISSION_ERROR, "ERROR"),  # at the count: see busy
         ("count", mavlink.MAV_MISSION_UNSUPPORTED, "UNSUPPORTED"),
         ("final", mavlink.MAV_MISSION_UNSUPPORTED_FRAME, "UNSUPPORTED_FRAME"),
         ("final", mavlink.MAV_MISSION_INVALID_PARAM1, "INVALID_PARAM1"),
@@ -208,23 +209,36 @@ def test_invalid_sequence_mid_transfer_is_tolerated() -> None:
     assert vehicle.mission == simple()
 
 
-def test_early_no_space_is_retried_once() -> None:
-    clock, vehicle, link = rig(count_acks=[mavlink.MAV_MISSION_NO_SPACE])
+@pytest.mark.parametrize(
+    "busy",
+    [mavlink.MAV_MISSION_NO_SPACE, mavlink.MAV_MISSION_ERROR],
+    ids=["ardupilot NO_SPACE", "px4 ERROR"],
+)
+def test_a_just_booted_autopilots_refusal_of_the_count_is_retried(busy: int) -> None:
+    clock, vehicle, link = rig(count_acks=[busy, busy])
     start = clock.now()
     result = put_mission(link, simple(), Firmware.PX4, clock)
     assert result.acknowledged
     counts = [t - start for t, _ in link.sent_of("MISSION_COUNT")]
-    assert counts == pytest.approx([0.0, NO_SPACE_RETRY_S])
+    assert counts == pytest.approx([0.0, BUSY_RETRY_S, 2 * BUSY_RETRY_S])
     assert vehicle.mission == simple()
 
 
-def test_no_space_twice_fails() -> None:
+def test_a_count_refused_past_the_retries_fails_with_its_code() -> None:
     no_space = mavlink.MAV_MISSION_NO_SPACE
-    clock, _, link = rig(count_acks=[no_space, no_space])
+    clock, _, link = rig(count_acks=[no_space] * (BUSY_RETRIES + 1))
     with pytest.raises(MissionTransferError) as caught:
         upload(link, simple(), clock)
     assert caught.value.ack == "NO_SPACE"
-    assert len(link.sent_of("MISSION_COUNT")) == 2
+    assert len(link.sent_of("MISSION_COUNT")) == BUSY_RETRIES + 1
+
+
+def test_a_denied_count_is_not_retried() -> None:
+    clock, _, link = rig(count_acks=[mavlink.MAV_MISSION_DENIED])
+    with pytest.raises(MissionTransferError) as caught:
+        upload(link, simple(), clock)
+    assert caught.value.ack == "DENIED"
+    assert len(link.sent_of("MISSION_COUNT")) == 1
 
 
 def test_lost_final_ack_ends_unacknowledged_and_the_download_decides() -> None:

@@ -17,8 +17,10 @@ Upload (MAVLink mission protocol; timeouts and retries as QGroundControl uses th
   INVALID_SEQUENCE, which ArduPilot sends for a duplicated item while it carries on waiting
   for the one it asked for, and any refusal after the last item went out: it may answer a
   late duplicate, so it is kept and the download decides.
-- NO_SPACE for the count itself, right after an autopilot boots, is retried once after
-  NO_SPACE_RETRY_S (seen on ArduPilot SITL; the same upload a second later succeeds).
+- NO_SPACE or ERROR for the count itself, before any item was asked for, is what an
+  autopilot that has just booted answers (ArduPilot SITL: NO_SPACE; PX4 SITL: ERROR with
+  "Operation timeout" in its log); the same upload a moment later succeeds, so it is tried
+  again after BUSY_RETRY_S, at most BUSY_RETRIES times.
 - The final ACK can be lost: once every item was asked for and sent, silence ends the upload
   as "unacknowledged", and the download that follows every upload decides.
 
@@ -55,9 +57,11 @@ from ftpgcs.link.transport import (
 FIRST_REPLY_S = 1.5
 ITEM_REPLY_S = 0.25
 RETRIES = 5
-NO_SPACE_RETRY_S = 1.0
+BUSY_RETRY_S = 1.0
+BUSY_RETRIES = 3
 
 MISSION_TYPE = 0  # MAV_MISSION_TYPE_MISSION
+_BUSY = frozenset({mavlink.MAV_MISSION_NO_SPACE, mavlink.MAV_MISSION_ERROR})
 
 Progress = Callable[[int, int], None]
 """progress(items done, items in all)."""
@@ -133,7 +137,7 @@ def upload(
         raise ValueError("mission items must be numbered 0..n-1")
     wait = _Waiter(link, clock)
     count = encoder.mission_count_encode(sysid, AUTOPILOT_COMPID, n, MISSION_TYPE)
-    no_space_retried = False
+    busy_retries = 0
     sends = 0
     while True:  # the count phase, with its one NO_SPACE retry
         link.send(count)
@@ -200,9 +204,9 @@ def upload(
                 if len(asked) == n:
                     late_nak = ack_name(code)
                 continue
-            if code == mavlink.MAV_MISSION_NO_SPACE and not asked and not no_space_retried:
-                no_space_retried = True
-                _sleep(clock, link, NO_SPACE_RETRY_S)
+            if code in _BUSY and not asked and busy_retries < BUSY_RETRIES:
+                busy_retries += 1
+                _sleep(clock, link, BUSY_RETRY_S)
                 break
             if len(asked) == n:
                 # Every item went out: this may answer a duplicate that arrived after the
