@@ -424,7 +424,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser(
         "demo",
-        help="the whole job on simulated copters or SITL autopilots: plan, upload, fly, watch, report",
+        help="the whole job on simulated copters or SITL: plan, upload, fly, watch, report",
     )
     demo.add_argument("scenario", nargs="?", help="scenario (default: missions/fig7-n30-m5.toml)")
     demo.add_argument("--out", help="output directory (default: ftpgcs-demo-TIME)")

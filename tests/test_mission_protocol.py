@@ -12,9 +12,9 @@ from hypothesis import strategies as st
 
 from ftpgcs.errors import MissionTransferError
 from ftpgcs.link.mission_protocol import (
-    FIRST_REPLY_S,
     BUSY_RETRIES,
     BUSY_RETRY_S,
+    FIRST_REPLY_S,
     RETRIES,
     TRANSFER_ATTEMPTS,
     differences,

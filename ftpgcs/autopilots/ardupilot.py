@@ -19,7 +19,6 @@ DO_CHANGE_SPEED types 2 and 3 set the climb and descent speeds.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from types import MappingProxyType
 from typing import ClassVar
 
@@ -31,8 +30,10 @@ from ftpgcs.autopilots.base import (
     MAV_CMD_NAV_TAKEOFF,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     Autopilot,
+    Params,
     StartStep,
     StepKind,
+    kept,
 )
 from ftpgcs.items import (
     ABSOLUTE_FRAMES,
@@ -87,6 +88,10 @@ def _uint16(value: float) -> float:
     return float(min(int(value), _UINT16_MAX))
 
 
+def _f32(value: float) -> float:
+    return float(np.float32(value))
+
+
 def _altitude(z: float) -> float:
     """The altitude kept as int32 centimetres and read back as float32 metres."""
     cm = np.trunc(np.float32(z) * np.float32(100.0))
@@ -125,6 +130,7 @@ class ArduCopter(Autopilot):
     def stored(self, item: MissionItem) -> MissionItem:
         p1, p2, p3, p4 = item.params
         command = item.command
+        params: Params
         if command == MavCmd.NAV_WAYPOINT or command == MavCmd.NAV_TAKEOFF:
             params = (_uint16(p1), 0.0, 0.0, 0.0)
         elif command == MavCmd.NAV_LOITER_TIME:
@@ -133,29 +139,14 @@ class ArduCopter(Autopilot):
             params = (_uint16(p1), 0.0, 0.0, -1.0 if p4 < 0 else 1.0)
         elif command == MavCmd.DO_CHANGE_SPEED:
             speed_type = float(int(p1) & 0xFF) if np.isfinite(p1) else 0.0
-            params = (speed_type, float(np.float32(p2)), float(np.float32(p3)), 0.0)
+            params = (speed_type, _f32(p2), _f32(p3), 0.0)
         else:
-            params = tuple(float(np.float32(p)) for p in item.params)  # type: ignore[assignment]
-        if command in POSITIONAL:
-            frame = (
-                MavFrame.GLOBAL if item.frame in ABSOLUTE_FRAMES else MavFrame.GLOBAL_RELATIVE_ALT
-            )
-            x, y, z = item.x, item.y, _altitude(item.z)
-        else:
-            frame, x, y, z = MavFrame.GLOBAL, 0, 0, 0.0
-        return replace(
-            item,
-            frame=int(frame),
-            param1=params[0],
-            param2=params[1],
-            param3=params[2],
-            param4=params[3],
-            x=x,
-            y=y,
-            z=z,
-            autocontinue=1,
-            current=0,
-        )
+            params = (_f32(p1), _f32(p2), _f32(p3), _f32(p4))
+        if command not in POSITIONAL:
+            return kept(item, MavFrame.GLOBAL, params, autocontinue=1)
+        absolute = item.frame in ABSOLUTE_FRAMES
+        frame = MavFrame.GLOBAL if absolute else MavFrame.GLOBAL_RELATIVE_ALT
+        return kept(item, frame, params, (item.x, item.y, _altitude(item.z)), autocontinue=1)
 
     def hover_s(self, need_s: float) -> float:
         # Whole seconds, rounded up so that the hover is never shorter than needed.

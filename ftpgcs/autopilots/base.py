@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import ClassVar
 
@@ -43,6 +43,35 @@ MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_MISSION_START = 300
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+
+
+Params = tuple[float, float, float, float]
+
+
+def kept(
+    item: MissionItem,
+    frame: int,
+    params: Params,
+    position: tuple[int, int, float] = (0, 0, 0.0),
+    autocontinue: int | None = None,
+) -> MissionItem:
+    """``item`` as a firmware keeps it: its frame, params and position (x, y, z) as stored;
+    never 'current' (that is the vehicle's state, not the mission's)."""
+    x, y, z = position
+    p1, p2, p3, p4 = params
+    return replace(
+        item,
+        frame=int(frame),
+        param1=p1,
+        param2=p2,
+        param3=p3,
+        param4=p4,
+        x=x,
+        y=y,
+        z=z,
+        current=0,
+        autocontinue=item.autocontinue if autocontinue is None else autocontinue,
+    )
 
 
 def _same(a: float, b: float, tolerance: float) -> bool:

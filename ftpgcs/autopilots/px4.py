@@ -19,7 +19,6 @@ missions carry the ground speed only; it climbs and descends at MPC_Z_V_AUTO_UP 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from types import MappingProxyType
 from typing import ClassVar
 
@@ -29,8 +28,10 @@ from ftpgcs.autopilots.base import (
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_MISSION_START,
     Autopilot,
+    Params,
     StartStep,
     StepKind,
+    kept,
 )
 from ftpgcs.items import ABSOLUTE_FRAMES, POSITIONAL, Firmware, MavCmd, MavFrame, MissionItem
 from ftpgcs.planning.flight_time import AutopilotParams
@@ -109,6 +110,7 @@ class Px4(Autopilot):
     def stored(self, item: MissionItem) -> MissionItem:
         p1, p2, p3, p4 = (_f32(p) for p in item.params)
         command = item.command
+        params: Params
         if command == MavCmd.NAV_WAYPOINT:
             params = (p1, p2, 0.0, _yaw(p4))
         elif command == MavCmd.NAV_LAND:
@@ -117,27 +119,11 @@ class Px4(Autopilot):
             params = (0.0, 0.0, 0.0, _yaw(p4))
         else:
             params = (p1, p2, p3, p4)
-        if command in POSITIONAL:
-            frame = (
-                MavFrame.GLOBAL_INT
-                if item.frame in ABSOLUTE_FRAMES
-                else MavFrame.GLOBAL_RELATIVE_ALT_INT
-            )
-            x, y, z = item.x, item.y, _f32(item.z)
-        else:
-            frame, x, y, z = MavFrame.MISSION, 0, 0, 0.0
-        return replace(
-            item,
-            frame=int(frame),
-            param1=params[0],
-            param2=params[1],
-            param3=params[2],
-            param4=params[3],
-            x=x,
-            y=y,
-            z=z,
-            current=0,
-        )
+        if command not in POSITIONAL:
+            return kept(item, MavFrame.MISSION, params)
+        absolute = item.frame in ABSOLUTE_FRAMES
+        frame = MavFrame.GLOBAL_INT if absolute else MavFrame.GLOBAL_RELATIVE_ALT_INT
+        return kept(item, frame, params, (item.x, item.y, _f32(item.z)))
 
     def hover_s(self, need_s: float) -> float:
         # Tenths of a second read well and cost nothing; param1 is a float32 on the wire,
