@@ -64,7 +64,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         f"{margin.acceptance_radius_m:g} m: every sensor's data collected"
     )
     print(
-        f"expected flight times (braking at stops, {args.firmware}'s take-off and landing): "
+        f"expected flight times (as {args.firmware} flies them: corners, stops, its take-off "
+        "and landing): "
         f"{expected} s"
     )
     print(f"wrote {len(written)} files to {out}/: " + " ".join(p.name for p in written))

@@ -176,7 +176,7 @@ class FleetMissions:
     evaluation: Evaluation
     """The missions as written, flown in the paper's model: times and data per sensor."""
     expected_time_s: tuple[float, ...]
-    """The missions as the firmware flies them: braking at stops, its take-off and landing."""
+    """The missions as the firmware flies them: corners, stops, its take-off and landing."""
     robust: Evaluation
     """The missions flown in the robustness model: disks shrunk by the position error, every
     pass-by waypoint cut by the acceptance radius. Every sensor is collected in it."""
@@ -269,7 +269,7 @@ def build_missions(
     for k, (draft, flight) in enumerate(zip(drafts, flights, strict=True)):
         # A stop keeps its loiter even where the data is in by the time it gets there.
         new_p1 = {
-            flight.item_of_leg[j]: max(hover_s.get((k, j), 0.0), pilot.hover_s(1e-3))
+            flight.item_of_leg[j]: max(hover_s.get((k, j), 0.0), pilot.min_hover_s)
             for j in stops[k]
         }
         items = []

@@ -94,9 +94,17 @@ def fly_and_check(fleet: Fleet, tmp_path: Path, scenario_path: Path = SCENARIO) 
             target = (float(e), float(n), float(item.z))
             closest = min(math.dist(target, p) for p in track)
             assert closest < 3.0, f"vehicle {k} missed the hover at item {item.seq} by {closest}"
-        # Flown time (the vehicle's clock, so the speed-up is out) against the expected time.
+        # Flown time (the vehicle's clock, so the speed-up is out) against the expected time:
+        # within 5 % on a real autopilot (`ftpgcs bench sitl` reports the figure; the model is
+        # calibrated on SITL flights, see tests/test_sitl_calibration.py). Our simulator keeps
+        # its own, simpler flight model (a stop at every waypoint, published accelerations).
         expected = planned["expected_flight_time_s"]
-        assert abs(flown["flown_s"] - expected) <= 0.10 * expected, (k, flown["flown_s"], expected)
+        tolerance = 0.10 if fleet.name == "sim" else 0.05
+        assert abs(flown["flown_s"] - expected) <= tolerance * expected, (
+            k,
+            flown["flown_s"],
+            expected,
+        )
 
 
 def test_simulated_fleet(simulated_fleet: Fleet, tmp_path: Path) -> None:

@@ -85,7 +85,8 @@ def test_plan_writes_every_vehicles_mission_files(tmp_path: Path, capsys) -> Non
     doc = json.loads((out / "plan.json").read_text())
     assert doc["firmware"] == "px4"
     for v in doc["vehicles"]:
-        assert v["mission_time_s"] == pytest.approx(v["predicted_time_s"], abs=0.2 * 4)
+        # Each of the 4 hovers at most PX4's shortest held hover (1.5 s) longer than planned.
+        assert v["mission_time_s"] == pytest.approx(v["predicted_time_s"], abs=1.5 * 4)
     assert "px4 missions as written" in capsys.readouterr().out
     assert not list(out.glob(".*.tmp"))  # nothing half-written left behind
     # The directory says what was planned: its scenario.toml is the scenario.

@@ -117,3 +117,19 @@ def test_a_takeoff_whose_ack_was_lost_is_not_failed_by_the_refused_resend() -> N
     start_mission(link, Firmware.ARDUPILOT, 60.0, clock)
     assert [c for c, _ in link.sent].count(takeoff) == 2
     assert link.sent[-1][0] == dialect.MAV_CMD_DO_SET_MODE  # went on to AUTO
+
+
+def test_px4_is_asked_to_stop_the_streams_we_do_not_read_and_ardupilot_is_left_alone() -> None:
+    from ftpgcs.link.commands import quiet_streams
+
+    px4 = ScriptedAutopilot(FakeClock(), lambda cmd, nth: None)  # ACKs lost: nothing waits
+    quiet_streams(px4, Firmware.PX4)
+    asked = {int(p[0]): p[1] for c, p in px4.sent if c == dialect.MAV_CMD_SET_MESSAGE_INTERVAL}
+    assert asked[dialect.MAVLINK_MSG_ID_HIGHRES_IMU] == -1
+    assert asked[dialect.MAVLINK_MSG_ID_GPS_RAW_INT] == 1_000_000
+    # ... but never what the monitor reads.
+    for kept in ("GLOBAL_POSITION_INT", "HEARTBEAT", "MISSION_CURRENT", "EXTENDED_SYS_STATE"):
+        assert getattr(dialect, f"MAVLINK_MSG_ID_{kept}") not in asked
+    ardupilot = ScriptedAutopilot(FakeClock(), lambda cmd, nth: ACCEPTED)
+    quiet_streams(ardupilot, Firmware.ARDUPILOT)
+    assert ardupilot.sent == []

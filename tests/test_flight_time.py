@@ -37,23 +37,58 @@ def _mission_legs() -> list[Leg]:
     ]
 
 
-def test_ardupilot_follows_the_missions_vertical_speed_and_lands_slowly_at_the_end() -> None:
-    got = expected_time_s(_mission_legs(), autopilot("ardupilot").defaults, 10.0, 2.0)
-    takeoff = 60 / 2 + 2 / 1  # v/a = 2 s of ramps at 1 m/s^2
-    transit = 1000 / 10 + 10 / 2.5
-    dive = climb = 40 / 2 + 2 / 1
-    land = (50 / 2 + 2 / 1) + 10 / 0.5  # WPNAV_SPEED_DN (= mission's) to 10 m, then 0.5 m/s
+def test_ardupilot_follows_the_missions_vertical_speed_but_lands_at_its_own() -> None:
+    p = autopilot("ardupilot").defaults
+    got = expected_time_s(_mission_legs(), p, 10.0, 2.0)
+    a = p.horizontal_accel_m_s2  # 1.57: its S-curves, as flown
+    takeoff = p.takeoff_extra_s + 60 / 2 + 2 / 1  # v/a = 2 s of ramps at 1 m/s^2
+    transit = 1000 / 10 + 10 / a  # from a stop (take-off) to a stop (dive)
+    dive = 40 / 2 + 2 / 1
+    climb = dive + p.climb_settle_s
+    # NAV_LAND: WPNAV_SPEED_DN (1.5 m/s, not the mission's 2) to 10 m, then 0.5 m/s, with the
+    # speed change between them, and the pause before and the touchdown after.
+    high = 50 / 1.5 + (1.5**2 + 1.0**2) / (2 * 1.0 * 1.5)
+    low = 10 / 0.5 + 0.5**2 / (2 * 1.0 * 0.5)
+    land = p.land_start_s + high + low + p.land_detect_s
     assert got == pytest.approx(takeoff + 2 * transit + dive + 7 + climb + land)
 
 
-def test_px4_climbs_and_descends_at_its_own_speeds() -> None:
-    got = expected_time_s(_mission_legs(), autopilot("px4").defaults, 10.0, 2.0)
-    takeoff = 60 / 1.5 + 1.5 / 3
-    transit = 1000 / 10 + 10 / 3
+def test_px4_climbs_and_descends_at_its_own_speeds_and_cruises_below_its_setpoint() -> None:
+    p = autopilot("px4").defaults
+    legs = _mission_legs()
+    got = expected_time_s(legs, p, 10.0, 2.0)
+    v_e = 10.0 * (1.0 - p.cruise_drag_s_m * 10.0)  # 9.73 m/s at 10 set
+    transit = 1000 / v_e + v_e / p.horizontal_accel_m_s2
     dive = 40 / 1.5 + 1.5 / 3
-    climb = 40 / 3 + 3 / 3
-    land = (50 / 1.5 + 1.5 / 3) + 10 / 0.7
-    assert got == pytest.approx(takeoff + 2 * transit + dive + 7 + climb + land)
+    climb = 40 / 3 + 3 / 3 + p.climb_settle_s
+    middle = expected_time_s(legs[1:-1], p, 10.0, 2.0)
+    assert middle == pytest.approx(2 * transit + dive + 7 + climb)
+    assert got > middle + 60 / 3 + 60 / 1.5  # take-off and landing at least at full speed
+
+
+def test_a_corner_passed_without_stopping_costs_less_than_a_stop() -> None:
+    h = 30.0
+    square = [
+        Leg(LegKind.TAKEOFF, (0, 0, 0), (0, 0, h)),
+        Leg(LegKind.TRANSIT, (0, 0, h), (300, 0, h)),
+        Leg(LegKind.TRANSIT, (300, 0, h), (300, 300, h)),
+        Leg(LegKind.RETURN, (300, 300, h), (0, 0, h)),
+        Leg(LegKind.LAND, (0, 0, h), (0, 0, 0)),
+    ]
+    stopped = [*square[:2], Leg(LegKind.HOVER, (300, 0, h), (300, 0, h), hover_s=5.0)]
+    stopped += square[2:]
+    for firmware in ("ardupilot", "px4"):
+        p = autopilot(firmware).defaults
+        through = expected_time_s(square, p, 8.0, 1.5)
+        held = expected_time_s(stopped, p, 8.0, 1.5) - 5.0 - p.hover_settle_s
+        assert through < held
+    # PX4 flies through a loiter of a second or less: it costs nothing, as a corner.
+    short = [*square[:2], Leg(LegKind.HOVER, (300, 0, h), (300, 0, h), hover_s=0.5)]
+    short += square[2:]
+    px4 = autopilot("px4").defaults
+    assert expected_time_s(short, px4, 8.0, 1.5) == pytest.approx(
+        expected_time_s(square, px4, 8.0, 1.5)
+    )
 
 
 def test_the_expected_time_exceeds_the_paper_model_by_the_stops(tmp_path: Path) -> None:
@@ -61,7 +96,7 @@ def test_the_expected_time_exceeds_the_paper_model_by_the_stops(tmp_path: Path) 
     p = scenario.problem
     built = build_missions(robust_plan(p), p, scenario.frame, Firmware.ARDUPILOT)
     for model_s, expected in zip(built.mission_time_s, built.expected_time_s, strict=True):
-        # Every stop costs v/a of ramps (4 s at 10 m/s and 2.5 m/s^2), the landing more.
+        # Every stop costs v/a of ramps (6 s at 10 m/s and 1.57 m/s^2), the landing more.
         assert model_s + 10 < expected < model_s * 1.3
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import InputError
 from ftpgcs.formats.qgcplan import qgc_plan_text, read_qgc_plan, write_qgc_plan
 from ftpgcs.formats.waypoints import read_waypoints, waypoints_text, write_waypoints
@@ -64,11 +65,12 @@ def test_missions_as_written_collect_everything_in_plan_time(request, which, fir
         # A corner cut by the acceptance radius (2 m) flies up to 2 x 2 m less inside a
         # disk: at most that much flight time, at the hover's rate or better, is made up.
         high_cut = hovers * 2 * 2.0 / p.fleet.horizontal_speed_m_s
-        if firmware is Firmware.ARDUPILOT:
-            high = vehicle.predicted_time_s + hovers * 1.0
-        else:
+        # A hover that must be a stop is at least the firmware's shortest held hover (1 s on
+        # ArduCopter; 1.5 s on PX4, which flies through shorter ones).
+        high = vehicle.predicted_time_s + hovers * autopilot(firmware).min_hover_s
+        if firmware is Firmware.PX4:
             climbs = sum(leg.vertical_m for leg in vehicle.legs if leg.kind is LegKind.CLIMB)
-            high = vehicle.predicted_time_s + hovers * 0.1 + climbs / p.fleet.vertical_speed_m_s
+            high += climbs / p.fleet.vertical_speed_m_s
         assert vehicle.predicted_time_s - 0.05 <= mission_s <= high + high_cut
 
 

@@ -220,7 +220,8 @@ def test_loiter_holds_after_arriving(params: FlightParams, p1: float, hold_s: fl
     assert got[first + 1] - got[first] == pytest.approx(leg - early + hold_s, abs=1e-6)
     # It hovers at the point during the hold, and leaves only after it.
     t_reach = got[first + 1]
-    during = [n for t, n in positions if t_reach - hold_s + 1.5 < t <= t_reach]
+    # (PX4 is still braking for ``early`` seconds into the hold.)
+    during = [n for t, n in positions if t_reach - hold_s + max(1.5, early + 0.2) < t <= t_reach]
     assert during and all(n == pytest.approx(200.0, abs=0.02) for n in during)
     # The return leg starts from rest at the point, after the hold.
     assert got[first + 2] - got[first + 1] == pytest.approx(leg - early, abs=1e-6)
@@ -446,8 +447,9 @@ def test_whole_mission_reaches_items_in_order_and_ends_disarmed_at_home(
     if params.home_is_item_zero:
         up, down, climb_speed = 2.0, 2.0, 2.0
         hovers = 12.0 + 8.0  # whole seconds
-        # 60 -> 10 m at the mission's 2 m/s (accel 1) into LAND_SPEED 0.5, then 10 m at 0.5.
-        land = 2.0 + (50.0 - 2.0 - (4.0 - 0.25) / 2) / 2.0 + 1.5 + 10.0 / 0.5
+        # 60 -> 10 m at WPNAV_SPEED_DN 1.5 m/s, not the mission's 2 (as SITL flies NAV_LAND;
+        # accel 1) into LAND_SPEED 0.5, then 10 m at 0.5.
+        land = 1.5 + (50.0 - 1.125 - (2.25 - 0.25) / 2) / 1.5 + 1.0 + 10.0 / 0.5
         a_up = a_down = 1.0
     else:
         up, down, climb_speed = 3.0, 1.5, 1.5
@@ -456,7 +458,7 @@ def test_whole_mission_reaches_items_in_order_and_ends_disarmed_at_home(
         a_up, a_down = 4.0, 3.0
     expected = (
         trapezoid_s(60.0, climb_speed, a_up)
-        + 2 * trapezoid_s(d, 10.0, 2.5)
+        + 2 * trapezoid_s(d, 10.0, params.accel_xy_m_s2)
         + trapezoid_s(40.0, down, a_down)
         + trapezoid_s(40.0, up, a_up)
     )

@@ -984,7 +984,8 @@ def test_demo_prints_the_closing_summary_once_against_the_expected_time(
         flown, percent = float(found[1]), int(found[2])
         assert (float(found[3]), float(found[4])) == (round(expected, 1), round(paper, 1))
         # The simulator flies as the firmware does: within a few % of the expected time.
-        assert percent == round(100 * flown / expected) and 97 <= percent <= 103
+        # Our simulator flies within a few % of the SITL-calibrated expectation.
+        assert percent == round(100 * flown / expected) and 94 <= percent <= 106
     assert "of plan" not in out
 
 

@@ -102,22 +102,35 @@ class ArduCopter(Autopilot):
     firmware: ClassVar[Firmware] = Firmware.ARDUPILOT
     mav_autopilot: ClassVar[int] = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
     home_at_seq0: ClassVar[bool] = True
-    # WPNAV_ACCEL 250 cm/s^2, WPNAV_ACCEL_Z 100 cm/s^2, LAND_SPEED 50 cm/s below LAND_ALT_LOW
-    # 1000 cm, LAND_SPEED_HIGH 0 (= WPNAV_SPEED_DN); climb and descent follow the mission's
-    # DO_CHANGE_SPEED types 2 and 3; WPNAV_RADIUS 200 cm (libraries/AC_WPNav/AC_WPNav.cpp).
+    # Published: WPNAV_ACCEL 250 cm/s^2, WPNAV_ACCEL_Z 100, WPNAV_SPEED_DN 150 cm/s, LAND_SPEED
+    # 50 cm/s below LAND_ALT_LOW 1000 cm, WPNAV_RADIUS 200 cm (AC_WPNav.cpp). As flown on SITL
+    # (33 flights, 8-10 m/s, 30-60 m): the S-curve paths act like a 1.57 m/s^2 trapezoid;
+    # corners are rounded (a 90 degree turn passed at 3.0 m/s, cut by 1.1-1.8 m); climbs and
+    # dives follow the mission's DO_CHANGE_SPEED types 2 and 3, but NAV_LAND descends at
+    # WPNAV_SPEED_DN whatever the mission says, down to LAND_ALT_LOW; it waits 1.8 s before the
+    # descent and takes 1.75 s from touchdown to disarmed; a hover's timer starts 0.9 s later
+    # than the model's arrival after a transit. Flown within -0.5 ... +0.6 % of this model.
     defaults: ClassVar[AutopilotParams] = AutopilotParams(
-        horizontal_accel_m_s2=2.5,
+        horizontal_accel_m_s2=1.57,
         vertical_accel_m_s2=1.0,
         climb_speed_m_s=None,
         descent_speed_m_s=None,
         takeoff_speed_m_s=None,
         land_speed_m_s=0.5,
         land_alt_low_m=10.0,
-        land_speed_high_m_s=None,
+        land_speed_high_m_s=1.5,
         acceptance_radius_m=2.0,
         position_error_m=2.5,
+        corner_speed_90_m_s=3.09,
+        corner_exponent=0.39,
+        hover_settle_s=0.9,
+        climb_settle_s=0.4,
+        takeoff_extra_s=0.2,
+        land_start_s=1.8,
+        land_detect_s=1.75,
     )
     max_hover_s: ClassVar[float] = float(_UINT16_MAX)
+    min_hover_s: ClassVar[float] = 1.0  # whole seconds
     altitude_resolution_m: ClassVar[float] = 0.01
     vertical_speed_items: ClassVar[bool] = True
     waypoint_acceptance_param2: ClassVar[bool] = False

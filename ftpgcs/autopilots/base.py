@@ -91,6 +91,8 @@ class Autopilot(ABC):
     defaults: ClassVar[AutopilotParams]
     """Its published parameter defaults, as the expected flight time and robustness use them."""
     max_hover_s: ClassVar[float]
+    min_hover_s: ClassVar[float]
+    """The shortest hover it holds at the point: where the robustness model needs a stop."""
     altitude_resolution_m: ClassVar[float]
     """The step in which it keeps an item's altitude."""
     vertical_speed_items: ClassVar[bool]
@@ -104,6 +106,9 @@ class Autopilot(ABC):
     takeoff_modes: ClassVar[frozenset[str]]
     start_modes: ClassVar[frozenset[str]] = frozenset()
     """Modes its start sequence takes off in before the mission (ArduCopter: GUIDED)."""
+    quiet_streams: ClassVar[tuple[tuple[int, float], ...]] = ()
+    """(message id, interval in microseconds, -1: off) for the streams a ground station of
+    ours has no use for, asked for once it is heard (MAV_CMD_SET_MESSAGE_INTERVAL)."""
 
     def params(self, overrides: dict[str, float] | None = None) -> AutopilotParams:
         """Its defaults with a scenario's [autopilot] overrides in place."""

@@ -80,22 +80,45 @@ class Px4(Autopilot):
     firmware: ClassVar[Firmware] = Firmware.PX4
     mav_autopilot: ClassVar[int] = 12  # MAV_AUTOPILOT_PX4
     home_at_seq0: ClassVar[bool] = False
-    # MPC_ACC_HOR 3, MPC_ACC_DOWN_MAX 3 / MPC_ACC_UP_MAX 4 (the lower taken), MPC_Z_V_AUTO_UP
-    # 3, MPC_Z_V_AUTO_DN 1.5, MPC_TKO_SPEED 1.5, MPC_LAND_SPEED 0.7 below MPC_LAND_ALT1 10 m;
-    # NAV_ACC_RAD 2 m for multicopters (etc/init.d/rc.mc_defaults).
+    # Published: MPC_ACC_HOR 3, MPC_Z_V_AUTO_UP 3 / _DN 1.5, MPC_TKO_SPEED 1.5, MPC_LAND_SPEED
+    # 0.7 between MPC_LAND_ALT1 10 m and ALT2 5 m, MPC_LAND_CRWL 0.3 below ALT3 1 m, NAV_ACC_RAD
+    # 2 m for multicopters (rc.mc_defaults). As flown on SITL with SIH (33 flights): braking
+    # averages 1.3 m/s^2 and the last 10 % of the speed takes 10 s (lumped into a = 1.3);
+    # cruise 7.89 m/s at 8, 9.75 at 10 (the drag term); any turn of more than about 45 degrees
+    # costs a stop, past 90 more; loiters of 1 s or less are flown through; take-off spends
+    # about 3 s spooling up on the ground and climbs at 1.5 m/s below 5 m; landing at 1.4 m/s,
+    # 4 s from touchdown to landed and disarmed. These describe SIH, not an airframe: a real
+    # vehicle should override them in [autopilot]. Flown within -1.8 ... +1.9 % of this model.
     defaults: ClassVar[AutopilotParams] = AutopilotParams(
-        horizontal_accel_m_s2=3.0,
+        horizontal_accel_m_s2=1.3,
         vertical_accel_m_s2=3.0,
         climb_speed_m_s=3.0,
         descent_speed_m_s=1.5,
         takeoff_speed_m_s=1.5,
         land_speed_m_s=0.7,
         land_alt_low_m=10.0,
-        land_speed_high_m_s=1.5,
+        land_speed_high_m_s=1.4,
         acceptance_radius_m=2.0,
         position_error_m=2.5,
+        cruise_drag_s_m=0.0027,
+        corner_speed_90_m_s=0.5,
+        corner_exponent=1.0,
+        corner_reverse_m_s=2.0,
+        pass_hover_max_s=1.0,
+        climb_settle_s=1.6,
+        takeoff_extra_s=7.5,
+        takeoff_slow_alt_m=5.0,
+        takeoff_ramp_top_m=10.0,
+        land_start_s=0.4,
+        land_ramp_bottom_m=5.0,
+        land_crawl_alt_m=1.0,
+        land_crawl_speed_m_s=0.3,
+        land_detect_s=4.0,
     )
     max_hover_s: ClassVar[float] = 3.0e38
+    # PX4 flies through a loiter of 1 s or less (passing 0.04-0.64 m from it at 1.3-1.9 m/s
+    # on SITL) rather than stopping: a hover that must be a stop is at least this long.
+    min_hover_s: ClassVar[float] = 1.5
     altitude_resolution_m: ClassVar[float] = 1e-3
     vertical_speed_items: ClassVar[bool] = False
     # Every pass-by waypoint carries the radius the robustness model assumes, so that the
@@ -106,6 +129,26 @@ class Px4(Autopilot):
     return_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.RTL"})
     land_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.LAND", "AUTO.PRECLAND"})
     takeoff_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.TAKEOFF"})
+    # Its onboard link (the one SITL gives each instance) streams about 1,200 messages a
+    # second at a speed-up of 5: parsing them starved a 2-core machine until SIH missed its
+    # sensor deadlines and PX4 failed safe in flight. Ours reads none of these.
+    quiet_streams: ClassVar[tuple[tuple[int, float], ...]] = (
+        (31, -1),  # ATTITUDE_QUATERNION
+        (105, -1),  # HIGHRES_IMU
+        (331, -1),  # ODOMETRY
+        (141, -1),  # ALTITUDE
+        (83, -1),  # ATTITUDE_TARGET
+        (87, -1),  # POSITION_TARGET_GLOBAL_INT
+        (85, -1),  # POSITION_TARGET_LOCAL_NED
+        (230, -1),  # ESTIMATOR_STATUS
+        (29, -1),  # SCALED_PRESSURE
+        (241, -1),  # VIBRATION
+        (12901, -1),  # OPEN_DRONE_ID_LOCATION
+        (12904, -1),  # OPEN_DRONE_ID_SYSTEM
+        (24, 1_000_000),  # GPS_RAW_INT
+        (132, 1_000_000),  # DISTANCE_SENSOR
+        (36, 1_000_000),  # SERVO_OUTPUT_RAW
+    )
 
     def stored(self, item: MissionItem) -> MissionItem:
         p1, p2, p3, p4 = (_f32(p) for p in item.params)

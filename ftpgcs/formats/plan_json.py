@@ -85,7 +85,7 @@ def plan_to_json(
             # The mission as the autopilot stores it: whole-second hovers on ArduCopter,
             # hovers refitted to the rounded coordinates, unneeded ones left out ...
             entry["mission_time_s"] = float(time_s)
-            # ... and as it flies it: braking at stops, its own take-off and landing.
+            # ... and as it flies it: corners, stops, its own take-off and landing.
             entry["expected_flight_time_s"] = float(expected_s)
             entry["mission_items"] = len(mission.items)
         params = missions.params

@@ -140,6 +140,29 @@ def _drain(link: Link, clock: Clock, seconds: float) -> list[Message]:
     return heard
 
 
+def quiet_streams(link: Link, firmware: Firmware) -> None:
+    """Ask the vehicle to stop the streams we do not read (``Autopilot.quiet_streams``).
+
+    Best effort and unacknowledged: a lost request only leaves a stream on.
+    """
+    for message_id, interval_us in autopilot(firmware).quiet_streams:
+        link.send(
+            encoder.command_long_encode(
+                link.sysid,
+                AUTOPILOT_COMPID,
+                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                0,
+                float(message_id),
+                float(interval_us),
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+        )
+
+
 def start_mission(
     link: Link, firmware: Firmware, takeoff_alt_m: float, clock: Clock | None = None
 ) -> None:

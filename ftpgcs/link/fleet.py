@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from ftpgcs.errors import FtpgcsError, InputError, LinkError
-from ftpgcs.link.commands import start_mission
+from ftpgcs.link.commands import quiet_streams, start_mission
 from ftpgcs.link.connection import Connection, LinkUrl, VehicleLink
 from ftpgcs.link.mission_protocol import TransferResult, put_mission
 from ftpgcs.link.transport import Clock, Link, MonotonicClock
@@ -169,6 +169,8 @@ def upload_fleet(
                         + (", ".join(f"sysid {s}" for s in heard) or "nothing")
                         + ")"
                     ) from None
+
+                quiet_streams(link, firmware)
 
                 def report(done: int, total: int) -> None:
                     if progress is not None:

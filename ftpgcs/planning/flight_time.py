@@ -1,12 +1,30 @@
-"""Expected flight time: the paper's model plus what real autopilots do at every stop.
+"""Expected flight time: what real autopilots do on each leg of a mission.
 
-The paper's model flies each leg at constant speed. A copter accelerates and brakes at every
-waypoint where its path turns (all of ours: corners, dives, climbs), takes off and lands with
-its own speeds, and on PX4 climbs and descends at its parameters' speeds (PX4 reads any
-DO_CHANGE_SPEED as its cruise speed, so missions carry only the ground speed). Each leg is a
-trapezoidal speed profile: accelerate at a, cruise at v, brake at a; a leg too short to reach
-v is a triangle. Each firmware's defaults live with the rest of what we know of it, in
-``ftpgcs.autopilots``; a scenario may override them in its optional [autopilot] table.
+Calibrated on ArduCopter SITL (master 2025-07, copter.parm) and PX4 SITL with SIH (main
+2025-07, sihsim_quadx) at 8 and 10 m/s, 30 and 60 m cruise, 20 m dives and turns of 0-180
+degrees, against the flown time of 33 flights on the vehicle's clock (each firmware's values
+and what they stand for are in ``ftpgcs.autopilots``; a scenario may override any of them in
+its optional [autopilot] table, as a real airframe should).
+
+Horizontal leg of length d at cruise v_e = v (cruise_factor - cruise_drag_s_m v), entered at
+speed u0 and left at u1, accelerating and braking at a:
+    t = d/v_e + ((v_e-u0)^2 + (v_e-u1)^2) / (2 a v_e)      if d >= (2 v_e^2 - u0^2 - u1^2)/(2a)
+    t = (2 v_p - u0 - u1) / a,  v_p = sqrt(a d + (u0^2+u1^2)/2)   otherwise.
+u = 0 where the vehicle stops (take-off, dive, climb, landing, a held hover); at a waypoint
+passed without stopping, with turn angle theta between the two legs,
+    u(theta) = min(v_e, corner_speed_90 cot(theta/2)^corner_exponent)
+               - corner_reverse max(0, -cos theta),
+a time-equivalent corner speed (negative past 90 degrees on PX4: it still moves along the old
+leg). A hover of at most pass_hover_max_s is flown through like such a waypoint (PX4 does not
+brake for it) and costs nothing; a held hover costs hover_s (+ hover_settle_s after a
+horizontal leg: ArduCopter starts the timer only once it has settled). Take-off:
+takeoff_extra_s + the climb through (takeoff_slow_alt_m at takeoff_speed, a linear ramp to
+the climb speed by takeoff_ramp_top_m, the rest at the climb speed). Landing: land_start_s +
+the descent (above land_alt_low_m at land_speed_high, a ramp to land_speed by
+land_ramp_bottom_m, land_speed, the last land_crawl_alt_m at land_crawl_speed) +
+land_detect_s (touchdown to landed and disarmed, where flown time ends). A speed change
+between such segments costs (v-u)^2/(2 a v) in the faster one. Dives and climbs: a trapezoid
+at the vertical speeds, climbs + climb_settle_s.
 """
 
 from __future__ import annotations
@@ -17,6 +35,28 @@ from dataclasses import dataclass, fields, replace
 
 from ftpgcs.errors import ScenarioError
 from ftpgcs.planning.plan import Leg, LegKind
+
+_ZERO_OK = frozenset(
+    {
+        "land_alt_low_m",
+        "land_ramp_bottom_m",
+        "land_crawl_alt_m",
+        "corner_speed_90_m_s",
+        "corner_exponent",
+        "corner_reverse_m_s",
+        "cruise_drag_s_m",
+        "pass_hover_max_s",
+        "hover_settle_s",
+        "climb_settle_s",
+        "takeoff_extra_s",
+        "takeoff_slow_alt_m",
+        "takeoff_ramp_top_m",
+        "land_start_s",
+        "land_detect_s",
+        "acceptance_radius_m",
+        "position_error_m",
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -30,13 +70,30 @@ class AutopilotParams:
     takeoff_speed_m_s: float | None
     land_speed_m_s: float
     land_alt_low_m: float
-    """Below this height the landing slows to land_speed_m_s."""
+    """Below this height the landing slows (down to land_speed_m_s by land_ramp_bottom_m)."""
     land_speed_high_m_s: float | None
     """Above land_alt_low_m; None: the descent speed."""
     acceptance_radius_m: float
     """How far from a waypoint it passes on to the next one (the corner it cuts)."""
     position_error_m: float
     """How far the vehicle may be from where it thinks it is (GNSS, EKF, frame conventions)."""
+    cruise_factor: float = 1.0
+    cruise_drag_s_m: float = 0.0
+    corner_speed_90_m_s: float = 0.0
+    corner_exponent: float = 0.0
+    corner_reverse_m_s: float = 0.0
+    pass_hover_max_s: float = 0.0
+    hover_settle_s: float = 0.0
+    climb_settle_s: float = 0.0
+    takeoff_extra_s: float = 0.0
+    takeoff_slow_alt_m: float = 0.0
+    takeoff_ramp_top_m: float = 0.0
+    land_start_s: float = 0.0
+    land_ramp_bottom_m: float | None = None
+    """None: land_alt_low_m (no ramp: the speed steps down there)."""
+    land_crawl_alt_m: float = 0.0
+    land_crawl_speed_m_s: float | None = None
+    land_detect_s: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -47,11 +104,10 @@ class AutopilotParams:
                 raise ScenarioError(f"must be a number, got {value!r}", field=f"autopilot.{f.name}")
             if not math.isfinite(value) or value < 0:
                 raise ScenarioError(f"must be >= 0, got {value!r}", field=f"autopilot.{f.name}")
-            if value == 0 and f.name not in _MAY_BE_ZERO:
+            if value == 0 and f.name not in _ZERO_OK:
                 raise ScenarioError(f"must be > 0, got {value!r}", field=f"autopilot.{f.name}")
 
 
-_MAY_BE_ZERO = frozenset({"land_alt_low_m", "acceptance_radius_m", "position_error_m"})
 OVERRIDABLE = tuple(f.name for f in fields(AutopilotParams))
 
 
@@ -68,19 +124,157 @@ def profile_time_s(distance_m: float, speed_m_s: float, accel_m_s2: float) -> fl
     >>> round(profile_time_s(10.0, 10.0, 2.5), 6)  # too short for 10 m/s: a triangle
     4.0
     """
-    if distance_m <= 0:
+    return leg_time_s(distance_m, speed_m_s, 0.0, 0.0, accel_m_s2)
+
+
+def leg_time_s(
+    distance_m: float, speed_m_s: float, u0: float, u1: float, accel_m_s2: float
+) -> float:
+    """Cover a distance from speed u0 to speed u1 (negative: moving away), cruising at most
+    ``speed_m_s``.
+
+    >>> round(leg_time_s(100.0, 10.0, 10.0, 0.0, 2.5), 6)  # no start-up, braking only
+    12.0
+    """
+    d, v, a = distance_m, speed_m_s, accel_m_s2
+    if d <= 0:
         return 0.0
-    ramp_m = speed_m_s * speed_m_s / accel_m_s2  # accelerating and braking together
-    if distance_m >= ramp_m:
-        return distance_m / speed_m_s + speed_m_s / accel_m_s2
-    return 2.0 * math.sqrt(distance_m / accel_m_s2)
+    u0, u1 = min(u0, v), min(u1, v)
+    if d >= (2 * v * v - u0 * u0 - u1 * u1) / (2 * a):
+        return d / v + ((v - u0) ** 2 + (v - u1) ** 2) / (2 * a * v)
+    peak = math.sqrt(a * d + (u0 * u0 + u1 * u1) / 2)
+    if peak <= max(u0, u1):  # too short to change speed as asked: at the mean speed
+        return d / max((u0 + u1) / 2, 0.1)
+    return (2 * peak - u0 - u1) / a
 
 
-def _landing_s(height_m: float, params: AutopilotParams, descent_m_s: float) -> float:
-    low = min(params.land_alt_low_m, height_m)
-    high_speed = params.land_speed_high_m_s or descent_m_s
-    fast = profile_time_s(height_m - low, high_speed, params.vertical_accel_m_s2)
-    return fast + low / params.land_speed_m_s
+def _segments_s(segments: Sequence[tuple[float, float]], a: float) -> float:
+    segs = [(length, v) for length, v in segments if length > 1e-9]
+    if len(segs) <= 1:
+        return profile_time_s(segs[0][0], segs[0][1], a) if segs else 0.0
+    total = 0.0
+    for i, (length, v) in enumerate(segs):
+        u_in = 0.0 if i == 0 else min(v, segs[i - 1][1])
+        u_out = 0.0 if i == len(segs) - 1 else min(v, segs[i + 1][1])
+        total += leg_time_s(length, v, u_in, u_out, a)
+    return total
+
+
+def _ramp(length: float, v_top: float, v_bottom: float) -> tuple[float, float]:
+    """A segment with a linear speed ramp in height, as (length, equivalent constant speed)."""
+    if length <= 0 or abs(v_top - v_bottom) < 1e-9:
+        return (max(length, 0.0), v_top)
+    t = length / (v_top - v_bottom) * math.log(v_top / v_bottom)
+    return (length, length / t)
+
+
+def _takeoff_s(h: float, p: AutopilotParams, climb: float) -> float:
+    v0 = p.takeoff_speed_m_s or climb
+    slow = min(h, p.takeoff_slow_alt_m)
+    top = max(slow, min(h, p.takeoff_ramp_top_m))
+    segs = [(slow, v0), _ramp(top - slow, climb, v0), (h - top, climb)]
+    return p.takeoff_extra_s + _segments_s(segs, p.vertical_accel_m_s2)
+
+
+def _landing_s(h: float, p: AutopilotParams, descent: float) -> float:
+    high = p.land_speed_high_m_s or descent
+    top = min(h, p.land_alt_low_m)
+    bottom = min(top, h if p.land_ramp_bottom_m is None else p.land_ramp_bottom_m)
+    if p.land_ramp_bottom_m is None:
+        bottom = top
+    crawl = min(bottom, p.land_crawl_alt_m)
+    segs = [
+        (h - top, high),
+        _ramp(top - bottom, high, p.land_speed_m_s),
+        (bottom - crawl, p.land_speed_m_s),
+        (crawl, p.land_crawl_speed_m_s or p.land_speed_m_s),
+    ]
+    return p.land_start_s + _segments_s(segs, p.vertical_accel_m_s2) + p.land_detect_s
+
+
+def _horizontal(leg: Leg) -> bool:
+    return leg.kind in (LegKind.TRANSIT, LegKind.RETURN) and leg.horizontal_m > 1e-3
+
+
+def _unit(leg: Leg) -> tuple[float, float]:
+    dx, dy = leg.end[0] - leg.start[0], leg.end[1] - leg.start[1]
+    n = math.hypot(dx, dy)
+    return (dx / n, dy / n)
+
+
+def corner_speed_m_s(p: AutopilotParams, v: float, theta_rad: float) -> float:
+    """The time-equivalent speed at a waypoint passed without stopping (turn theta)."""
+    if theta_rad < 1e-3:
+        return v
+    reverse = p.corner_reverse_m_s * max(0.0, -math.cos(theta_rad))
+    if theta_rad > math.pi - 1e-3 or p.corner_speed_90_m_s == 0:
+        return -reverse
+    cot = 1.0 / math.tan(theta_rad / 2)
+    return float(min(v, p.corner_speed_90_m_s * cot**p.corner_exponent) - reverse)
+
+
+def leg_times_s(
+    legs: Sequence[Leg],
+    params: AutopilotParams,
+    horizontal_speed_m_s: float,
+    vertical_speed_m_s: float,
+) -> list[float]:
+    """Each leg's expected time, in order."""
+    p = params
+    climb = p.climb_speed_m_s or vertical_speed_m_s
+    descent = p.descent_speed_m_s or vertical_speed_m_s
+    v_e = horizontal_speed_m_s * (p.cruise_factor - p.cruise_drag_s_m * horizontal_speed_m_s)
+    n = len(legs)
+
+    def flown_through(k: int) -> bool:
+        return legs[k].kind is LegKind.HOVER and legs[k].hover_s <= p.pass_hover_max_s
+
+    def neighbour(k: int, step: int) -> Leg | None:
+        j = k + step
+        while 0 <= j < n and flown_through(j):
+            j += step
+        return legs[j] if 0 <= j < n and _horizontal(legs[j]) else None
+
+    out = []
+    for k, leg in enumerate(legs):
+        match leg.kind:
+            case LegKind.HOVER:
+                if flown_through(k):
+                    out.append(0.0)
+                else:
+                    after_transit = k > 0 and _horizontal(legs[k - 1])
+                    out.append(leg.hover_s + (p.hover_settle_s if after_transit else 0.0))
+            case LegKind.TAKEOFF:
+                out.append(_takeoff_s(leg.vertical_m, p, climb))
+            case LegKind.LAND:
+                out.append(_landing_s(leg.vertical_m, p, descent))
+            case LegKind.DIVE:
+                out.append(profile_time_s(leg.vertical_m, descent, p.vertical_accel_m_s2))
+            case LegKind.CLIMB:
+                out.append(
+                    profile_time_s(leg.vertical_m, climb, p.vertical_accel_m_s2) + p.climb_settle_s
+                )
+            case _:
+                vertical = profile_time_s(
+                    leg.vertical_m,
+                    climb if leg.end[2] > leg.start[2] else descent,
+                    p.vertical_accel_m_s2,
+                )
+                if not _horizontal(leg):
+                    out.append(vertical)
+                    continue
+                here = _unit(leg)
+                ends = []
+                for other in (neighbour(k, -1), neighbour(k, +1)):
+                    if other is None:
+                        ends.append(0.0)
+                        continue
+                    there = _unit(other)
+                    cos = max(-1.0, min(1.0, here[0] * there[0] + here[1] * there[1]))
+                    ends.append(corner_speed_m_s(p, v_e, math.acos(cos)))
+                t = leg_time_s(leg.horizontal_m, v_e, ends[0], ends[1], p.horizontal_accel_m_s2)
+                out.append(max(t, vertical))
+    return out
 
 
 def expected_time_s(
@@ -90,30 +284,4 @@ def expected_time_s(
     vertical_speed_m_s: float,
 ) -> float:
     """One vehicle's legs (a mission as written, turned into legs) as an autopilot flies them."""
-    climb = params.climb_speed_m_s or vertical_speed_m_s
-    descent = params.descent_speed_m_s or vertical_speed_m_s
-    takeoff = params.takeoff_speed_m_s or climb
-    total = 0.0
-    for leg in legs:
-        match leg.kind:
-            case LegKind.HOVER:
-                total += leg.hover_s
-            case LegKind.TAKEOFF:
-                total += profile_time_s(leg.vertical_m, takeoff, params.vertical_accel_m_s2)
-            case LegKind.LAND:
-                total += _landing_s(leg.vertical_m, params, descent)
-            case LegKind.DIVE:
-                total += profile_time_s(leg.vertical_m, descent, params.vertical_accel_m_s2)
-            case LegKind.CLIMB:
-                total += profile_time_s(leg.vertical_m, climb, params.vertical_accel_m_s2)
-            case _:
-                horizontal = profile_time_s(
-                    leg.horizontal_m, horizontal_speed_m_s, params.horizontal_accel_m_s2
-                )
-                vertical = profile_time_s(
-                    leg.vertical_m,
-                    climb if leg.end[2] > leg.start[2] else descent,
-                    params.vertical_accel_m_s2,
-                )
-                total += max(horizontal, vertical)
-    return total
+    return sum(leg_times_s(legs, params, horizontal_speed_m_s, vertical_speed_m_s))

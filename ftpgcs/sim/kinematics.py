@@ -205,7 +205,14 @@ class FlightParams:
         PX4: MPC_XY_CRUISE 5 m/s, MPC_Z_V_AUTO_UP 3, MPC_Z_V_AUTO_DN 1.5, MPC_TKO_SPEED 1.5,
         MPC_ACC_HOR 3 m/s^2, MPC_ACC_UP_MAX 4, MPC_ACC_DOWN_MAX 3, NAV_ACC_RAD 2 m,
         NAV_MC_ALT_RAD 0.8 m, MPC_LAND_SPEED 0.7 below MPC_LAND_ALT2 5 m, MPC_LAND_ALT1 10 m,
-        MPC_XY_VEL_MAX 12, RTL_RETURN_ALT 60 m; land detector 1.5 s, COM_DISARM_LAND 2 s.
+        MPC_XY_VEL_MAX 12, RTL_RETURN_ALT 60 m.
+
+        Where SITL flies otherwise than those parameters say, the values are what it flew (32
+        flights of ArduCopter and PX4 SITL, tests/data/sitl_flights): ArduCopter's NAV_LAND
+        descends at WPNAV_SPEED_DN whatever the mission's descent speed; PX4 SIH brakes and
+        accelerates at about 1.3 m/s^2, not MPC_ACC_HOR's 3. With these the sim flies those
+        missions within about 5 % of SITL (it stops at every waypoint where the real ones
+        round the corner, and has no spool-up or settling times).
         """
         if Flavour(flavour) is Flavour.ARDUPILOT:
             return cls(
@@ -223,7 +230,7 @@ class FlightParams:
                 land_speed_m_s=0.5,
                 land_alt_high_m=10.0,
                 land_alt_low_m=10.0,
-                land_uses_mission_descent_speed=True,
+                land_uses_mission_descent_speed=False,
                 land_detect_s=1.0,
                 disarm_after_land_s=0.5,
                 whole_second_holds=True,
@@ -239,7 +246,7 @@ class FlightParams:
             speed_xy_m_s=5.0,
             speed_up_m_s=3.0,
             speed_down_m_s=1.5,
-            accel_xy_m_s2=3.0,
+            accel_xy_m_s2=1.3,
             accel_up_m_s2=4.0,
             accel_down_m_s2=3.0,
             acceptance_radius_m=2.0,

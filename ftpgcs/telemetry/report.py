@@ -1,7 +1,7 @@
 """ftpgcs report LOGDIR: flown against expected time, and each sensor's data as the flight got it.
 
 Flown time is compared with the expected flight time, the mission as the firmware flies it
-(plan.json ``expected_flight_time_s``: braking at stops, its take-off and landing); the paper
+(plan.json ``expected_flight_time_s``: corners, stops, its take-off and landing); the paper
 model's time (``mission_time_s``, constant speeds) is given beside it. A plan that lacks the
 expected time (an older one) is compared with the paper model, and says so.
 """

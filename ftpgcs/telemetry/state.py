@@ -61,7 +61,7 @@ class PlannedVehicle:
     sensors: tuple[int, ...] = ()
     """Indices of the sensors the plan has this vehicle collect from."""
     expected_time_s: float | None = None
-    """The mission as the firmware flies it: braking at stops, its take-off and landing
+    """The mission as the firmware flies it: corners, stops, its take-off and landing
     (plan.json expected_flight_time_s); None for a plan that does not give it."""
 
     @classmethod
