@@ -1023,6 +1023,29 @@ def test_report_on_a_complete_flight(
     assert (tmp_path / "log" / "report.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_a_flight_whose_last_word_is_the_disarm_still_lands_in_the_report(
+    ardu: PlannedFleet, ardu_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Seen on a fast simulation: the monitor stops on the disarming HEARTBEAT, before any
+    # position after it; the CSV then had no disarmed row and the report said "not landed".
+    one = flight(ardu, 1)
+    armed_before = False
+    cut = len(one)
+    for k, (_, m) in enumerate(one):
+        if m.get_type() == "HEARTBEAT":
+            armed = bool(m.base_mode & 128)
+            if armed_before and not armed:
+                cut = k + 1
+                break
+            armed_before = armed
+    assert cut < len(one)
+    kept = one[:cut] + [e for e in one[cut:] if e[1].get_type() != "GLOBAL_POSITION_INT"]
+    _fly_monitor(ardu, ardu_dir, tmp_path / "log", _merged(kept, flight(ardu, 2))).finish()
+    code, out, _ = _report(tmp_path / "log", capsys)
+    doc = json.loads((tmp_path / "log" / "report.json").read_text())
+    assert code == 0 and [v["landed"] for v in doc["vehicles"]] == [True, True], out
+
+
 def test_report_names_the_sensors_a_short_flight_missed(
     ardu: PlannedFleet, ardu_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

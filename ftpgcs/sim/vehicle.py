@@ -102,6 +102,7 @@ CMD_DO_SET_MODE = 176
 CMD_DO_CHANGE_SPEED = 178
 CMD_PREFLIGHT_REBOOT_SHUTDOWN = 246
 CMD_MISSION_START = 300
+CMD_SET_MESSAGE_INTERVAL = 511
 
 MISSION_STATE_NO_MISSION = 1
 MISSION_STATE_NOT_STARTED = 2
@@ -898,6 +899,11 @@ class SimVehicle:
             name = message.message_name
             if name in (b"COMMAND_LONG", b"COMMAND_INT"):
                 fields = json.loads(message.fields_json)
+                if int(fields.get("command", -1)) == CMD_SET_MESSAGE_INTERVAL:
+                    # MAVSDK's server, handed these, stopped answering the mission protocol
+                    # (and the other copters in the process their HEARTBEATs). Our rates are
+                    # fixed; a ground station may not count on the request anyway.
+                    return 0
                 if int(fields.get("command", -1)) == CMD_NAV_TAKEOFF:
                     key = "param7" if name == b"COMMAND_LONG" else "z"
                     self._takeoff_alt_m = float(fields.get(key, math.nan))

@@ -303,6 +303,8 @@ class _VehicleLog:
     jsonl: TextIO
     csv_file: TextIO
     csv: Any  # a csv.writer; the csv module's writer type is private
+    last_row_state: tuple[bool, bool] | None = None
+    """(armed, in_air) of the last CSV row written."""
 
 
 class Monitor:
@@ -400,6 +402,14 @@ class Monitor:
         with self._lock:
             if self._closed:
                 return
+            # The disarm that ends a flight may be the last thing heard, with no position
+            # after it: a last row at the last position keeps it in the CSV (and the report).
+            wall_s, now_s = self._wall(), self.now()
+            for vehicle, log in self._logs.items():
+                state = self.states[vehicle]
+                current = (state.armed, state.in_air)
+                if state.position is not None and log.last_row_state not in (None, current):
+                    log.csv.writerow(_csv_row(state, wall_s, now_s))
             self._flush_locked()
             self._closed = True
             self._tlog.close()
@@ -452,6 +462,7 @@ class Monitor:
                 log.jsonl.write(message_json(message, wall_s, now_s) + "\n")
             if kind == "GLOBAL_POSITION_INT" and state.position is not before:
                 log.csv.writerow(_csv_row(state, wall_s, now_s))
+                log.last_row_state = (state.armed, state.in_air)
             if now_s - self._last_flush >= FLUSH_EVERY_S:
                 self._flush_locked()
 
