@@ -80,6 +80,9 @@ TICK_S = 0.5
 GIVE_UP_SILENT_S = 60.0
 """``run`` stops waiting once every vehicle still to land has been silent (or never heard)
 this long: a vehicle that will not speak again cannot land in the log either."""
+LAND_LOG_GRACE_S = 3.0
+"""Once a vehicle has landed and disarmed, how long ``run`` waits for a position that shows it
+on the ground, so that its CSV, and the report read from it, end there."""
 TIMEOUT_MARGIN_S = 300.0
 """The default timeout: twice the longest planned mission, plus this for starting up."""
 
@@ -376,6 +379,7 @@ class Monitor:
                         shutil.copyfile(plan_dir / name, log_dir / name)
             self._tlog = TlogWriter(log_dir / "telemetry.tlog")
             self._logs: dict[int, _VehicleLog] = {}
+            self._landed_at: dict[int, float] = {}
             for k in self.states:
                 jsonl = (log_dir / f"vehicle-{k}.jsonl").open("w", encoding="utf-8")
                 csv_file = (log_dir / f"vehicle-{k}.csv").open("w", encoding="utf-8", newline="")
@@ -483,8 +487,23 @@ class Monitor:
         return self.all_landed()
 
     def all_landed(self) -> bool:
+        """Every vehicle with a mission has landed and disarmed, and its log shows it: a
+        position on the ground after the disarm, or LAND_LOG_GRACE_S of waiting for one."""
         with self._lock:
-            return all(s.landed_and_disarmed for s in self.states.values() if not s.planned.empty)
+            now_s = self.now()
+            done = True
+            for vehicle, state in self.states.items():
+                if state.planned.empty:
+                    continue
+                if not state.landed_and_disarmed:
+                    self._landed_at.pop(vehicle, None)
+                    done = False
+                    continue
+                since = self._landed_at.setdefault(vehicle, now_s)
+                logged = self._logs[vehicle].last_row_state == (False, False)
+                if not logged and now_s - since < LAND_LOG_GRACE_S:
+                    done = False
+            return done
 
     def _waiting_for_silent(self) -> bool:
         """Every vehicle still to land has been silent for give_up_silent_s (or never heard)."""
