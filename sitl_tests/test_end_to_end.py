@@ -84,7 +84,9 @@ def fly_and_check(fleet: Fleet, tmp_path: Path, scenario_path: Path = SCENARIO) 
         # Lands at the base.
         end = samples[-1]
         assert math.hypot(float(end["east_m"]), float(end["north_m"])) < 3.0
-        assert float(end["up_m"]) < 1.0 and end["armed"] == "0"
+        # On the ground and disarmed. (PX4 SIH's altitude estimate drifts once it has landed:
+        # seen at +1.17 and -0.45 m, disarmed on the ground.)
+        assert abs(float(end["up_m"])) < 2.0 and end["armed"] == "0" and end["in_air"] == "0"
         # The flown track passes through every hover point.
         track = [(float(s["east_m"]), float(s["north_m"]), float(s["up_m"])) for s in samples]
         for item in mission.items:
