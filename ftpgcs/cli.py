@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from ftpgcs.errors import FtpgcsError, InputError
 from ftpgcs.mission import Firmware, MavCmd, Mission
 from ftpgcs.planning.evaluate import Evaluation
-from ftpgcs.planning.flight_time import AutopilotParams
+from ftpgcs.planning.flight_time import with_overrides
 from ftpgcs.planning.plan import FlightPlan, LegKind
 from ftpgcs.planning.problem import Problem
 
@@ -179,15 +180,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     problem = scenario.problem
     pilot = autopilot(missions[0].firmware)
     params = pilot.params(dict(scenario.autopilot))
-    if args.position_error is not None or args.acceptance_radius is not None:
-        from ftpgcs.planning.flight_time import with_overrides
-
-        given = {
-            "position_error_m": args.position_error,
-            "acceptance_radius_m": args.acceptance_radius,
-        }
-        params = with_overrides(params, {k: v for k, v in given.items() if v is not None})
-        problem.with_position_error(params.position_error_m)  # at most r/2, by name
+    given = {"position_error_m": args.position_error, "acceptance_radius_m": args.acceptance_radius}
+    params = with_overrides(params, {k: v for k, v in given.items() if v is not None})
     drawn = fly_missions(missions, scenario.frame, problem)
     result = robust_check(missions, scenario.frame, problem, params)
     e, a = params.position_error_m, params.acceptance_radius_m
@@ -202,8 +196,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
         print(f"violation: {v}")
     short = result.short
     if short:
-        edge_only = robust_check(missions, scenario.frame, problem, _margins(params, e, 0.0))
-        corner_only = robust_check(missions, scenario.frame, problem, _margins(params, 0.0, a))
+        edge = replace(params, acceptance_radius_m=0.0)
+        corner = replace(params, position_error_m=0.0)
+        edge_only = robust_check(missions, scenario.frame, problem, edge)
+        corner_only = robust_check(missions, scenario.frame, problem, corner)
     for i in short:
         sensor = problem.sensors[i]
         why = _why_short(i, drawn, edge_only, corner_only, e, a)
@@ -214,12 +210,6 @@ def _cmd_check(args: argparse.Namespace) -> int:
     longest = drawn.max_time_s
     print(f"all {problem.n} sensors' data collected; longest mission {longest:.1f} s")
     return 0
-
-
-def _margins(params: AutopilotParams, error_m: float, acceptance_m: float) -> AutopilotParams:
-    from dataclasses import replace
-
-    return replace(params, position_error_m=error_m, acceptance_radius_m=acceptance_m)
 
 
 def _why_short(

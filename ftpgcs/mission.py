@@ -60,6 +60,7 @@ __all__ = [
     "mission_from_items",
     "mission_legs",
     "planning_problem",
+    "robust_check",
     "scenario_missions",
 ]
 
