@@ -37,13 +37,29 @@ def _plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
         f"times at v_f {fleet.horizontal_speed_m_s:g} m/s, v_h {fleet.vertical_speed_m_s:g} m/s, "
         "take-off and landing included"
     )
+    grounded = sum(1 for v in plan.vehicles if not v.legs)
+    if grounded:
+        from ftpgcs.planning.bounds import reach_bound_s
+
+        # The plan is made in the shrunk disks: so is the round trip that may bind.
+        planned = problem.with_position_error(plan.position_error_m)
+        binds = plan.max_time_s <= 1.01 * reach_bound_s(planned)
+        why = (
+            "the farthest sensor's round trip sets the time"
+            if binds
+            else "flying them would not shorten the longest mission"
+        )
+        copters = "copters are" if grounded > 1 else "copter is"
+        lines.append(f"{grounded} {copters} not needed: {why}")
     lines.extend(f"note: {note}" for note in plan.notes)
     return "\n".join(lines)
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
+    from ftpgcs.console import StageBar
     from ftpgcs.formats.bundle import write_outputs
     from ftpgcs.mission import planning_problem, scenario_missions
+    from ftpgcs.planning.progress import reporting
     from ftpgcs.planning.solve import plan
     from ftpgcs.scenario import load_scenario
 
@@ -52,7 +68,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a directory")
     firmware = Firmware(args.firmware)
-    result = plan(planning_problem(scenario, firmware), args.algorithm)
+    # Large fields take seconds to minutes: a bar on stderr (a quick plan shows none).
+    with StageBar(sys.stderr) as bar, reporting(bar.update):
+        result = plan(planning_problem(scenario, firmware), args.algorithm)
     missions = scenario_missions(scenario, result, firmware)
     written = write_outputs(out, scenario, result, missions)
     print(_plan_table(result, scenario.problem, scenario.name))
@@ -308,23 +326,38 @@ def _link_options(
 
 def _cmd_bench_compare(args: argparse.Namespace) -> int:
     from ftpgcs.bench import compare
-    from ftpgcs.planning.solve import ALGORITHMS
 
-    names = [a.strip() for a in args.algorithms.split(",") if a.strip()]
-    unknown = [a for a in names if a not in ALGORITHMS]
-    if unknown or not names:
-        raise InputError(f"--algorithms: unknown {unknown} (known: {', '.join(ALGORITHMS)})")
-    if args.instances < 1:
-        raise InputError("--instances must be >= 1")
-    out = Path(args.out) if args.out else None
-    text = compare.run(
+    names = None
+    if args.algorithms is not None:
+        names = [a.strip() for a in args.algorithms.split(",") if a.strip()]
+
+    def progress(done: int, total: int, case: compare.CaseResult) -> None:
+        print(compare.progress_line(done, total, case), file=sys.stderr, flush=True)
+
+    result = compare.run(
+        Path(args.suite) if args.suite else None,
+        Path(args.out),
         names,
-        instances=args.instances,
-        seed=args.seed,
-        out_dir=out,
         position_error_m=args.position_error,
+        jobs=args.jobs,
+        progress=progress,
     )
-    print(text)
+    print(compare.report(result))
+    print(f"wrote {result.csv_path} and {result.png_path}")
+    if result.failures:
+        failed = len(result.failures)
+        print(f"ftpgcs: error: {failed} plan(s) FAILED (listed above)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_bench_make_suite(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import suite
+
+    out = Path(args.out) if args.out else suite.default_suite_dir()
+    seed = suite.SUITE_SEED if args.seed is None else args.seed
+    written = suite.make_suite(out, seed=seed)
+    print(f"wrote {len(written)} files to {out}/")
     return 0
 
 
@@ -361,8 +394,28 @@ def _cmd_bench_sitl(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _cmd_bench_scale(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import scale
     from ftpgcs.planning.solve import ALGORITHMS
+
+    if args.algorithm is not None and args.algorithm not in ALGORITHMS:
+        known = ", ".join(ALGORITHMS)
+        raise InputError(f"--algorithm: unknown {args.algorithm!r} (known: {known})")
+    rows = scale.run(
+        scale.parse_cases(args.cases),
+        args.algorithm,
+        repeats=args.repeats,
+        seed=args.seed,
+        progress=lambda line: print(line, file=sys.stderr, flush=True),
+    )
+    print(scale.format_table(rows))
+    if args.out:
+        print(f"wrote {scale.write_csv(rows, Path(args.out) / 'scale.csv')}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from ftpgcs.planning.solve import ALGORITHMS, DEFAULT_ALGORITHM
 
     parser = argparse.ArgumentParser(
         prog="ftpgcs",
@@ -378,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         help="directory for plan.json, vehicle-K.waypoints/.plan, plan.geojson, plan.png",
     )
-    p.add_argument("--algorithm", default="ftpm", choices=sorted(ALGORITHMS))
+    p.add_argument("--algorithm", default=DEFAULT_ALGORITHM, choices=sorted(ALGORITHMS))
     p.add_argument("--firmware", default="ardupilot", choices=["ardupilot", "px4"])
     _link_options(
         p,
@@ -439,7 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="missions for, and with sim flying like, this firmware (default ardupilot; with "
         "a SITL autopilot, that autopilot)",
     )
-    demo.add_argument("--algorithm", default="ftpm", choices=sorted(ALGORITHMS))
+    demo.add_argument("--algorithm", default=DEFAULT_ALGORITHM, choices=sorted(ALGORITHMS))
     demo.add_argument("--timeout", type=float, help="give up after S seconds of flight")
     demo.set_defaults(func=_cmd_demo)
 
@@ -505,15 +558,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="where the base station sits in the 2000 m field (default: centre)",
     )
     bp.set_defaults(func=_cmd_bench_paper)
-    bc = bsub.add_parser("compare", help="planners side by side on the paper's Fig. 7 fields")
+    bc = bsub.add_parser(
+        "compare", help="FTPM and the default planner on the benchmark suite, against targets"
+    )
+    bc.add_argument(
+        "--suite",
+        metavar="DIR",
+        help="the scenarios to plan, every *.toml in DIR (default: missions/bench/)",
+    )
     bc.add_argument(
         "--algorithms",
-        default="ftpm,balanced",
-        help="comma-separated, first is the reference (default ftpm,balanced)",
+        help="comma-separated, first is the reference (default: ftpm and the default planner)",
     )
-    bc.add_argument("--instances", type=int, default=20)
-    bc.add_argument("--seed", type=int, default=2024)
-    bc.add_argument("--out", help="also write compare.csv here")
+    bc.add_argument(
+        "--out", default="bench-out/compare", help="where compare.csv and compare.png go"
+    )
     bc.add_argument(
         "--position-error",
         type=float,
@@ -521,7 +580,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="M",
         help="robustness margin of the missions compared (default 2.5; 0: the paper's model)",
     )
+    bc.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     bc.set_defaults(func=_cmd_bench_compare)
+    bm = bsub.add_parser("make-suite", help="regenerate the seeded suite of bench compare")
+    bm.add_argument("--out", metavar="DIR", help="where to write it (default: missions/bench/)")
+    bm.add_argument("--seed", type=int, help="another suite's seed (default: the committed one)")
+    bm.set_defaults(func=_cmd_bench_make_suite)
     bs = bsub.add_parser(
         "sitl", help="fly the SITL fields on ArduPilot / PX4 SITL: flown against expected time"
     )
@@ -541,6 +605,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="SITL instance of vehicle 1 (default: ArduPilot 1, PX4 0, so vehicle K is sysid K)",
     )
     bs.set_defaults(func=_cmd_bench_sitl)
+    bsc = bsub.add_parser(
+        "scale", help="planning time and memory on fields of growing size (issue 9's targets)"
+    )
+    bsc.add_argument(
+        "--cases",
+        default="80:9,1000:20,10000:100",
+        help="sensors:copters pairs, comma-separated; N alone means N/100 copters "
+        "(default 80:9,1000:20,10000:100)",
+    )
+    bsc.add_argument(
+        "--algorithm", default=None, help="planner (default: the default of ftpgcs plan)"
+    )
+    bsc.add_argument("--repeats", type=int, default=3, help="runs per case; the median counts")
+    bsc.add_argument("--seed", type=int, default=2024)
+    bsc.add_argument("--out", help="also write scale.csv here")
+    bsc.set_defaults(func=_cmd_bench_scale)
     return parser
 
 

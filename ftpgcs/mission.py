@@ -38,9 +38,9 @@ from ftpgcs.items import (
 from ftpgcs.planning.corners import cut_corners
 from ftpgcs.planning.evaluate import Evaluation, evaluate
 from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s
-from ftpgcs.planning.hovers import fit_hovers
+from ftpgcs.planning.flown import fit_stops
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point, VehiclePlan
-from ftpgcs.planning.problem import Fleet, Problem
+from ftpgcs.planning.problem import Fleet, FlightRules, Problem
 from ftpgcs.scenario import Scenario
 
 __all__ = [
@@ -192,8 +192,15 @@ class FleetMissions:
 def planning_problem(scenario: Scenario, firmware: Firmware) -> Problem:
     """The problem to plan a scenario in: its disks shrunk by the firmware's position error
     (or the scenario's ``[autopilot] position_error_m``)."""
-    params = autopilot(firmware).params(dict(scenario.autopilot))
-    return scenario.problem.with_position_error(params.position_error_m)
+    pilot = autopilot(firmware)
+    return flown_problem(scenario.problem, pilot, pilot.params(dict(scenario.autopilot)))
+
+
+def flown_problem(problem: Problem, pilot: Autopilot, params: AutopilotParams) -> Problem:
+    """``problem`` as this autopilot flies it: disks shrunk by the position error, and the
+    rules (acceptance radius, shortest stop, hover step) planners judge candidates by."""
+    rules = FlightRules(params.acceptance_radius_m, pilot.min_hover_s, pilot.hover_step_s)
+    return problem.with_position_error(params.position_error_m).with_flight(rules)
 
 
 def robust_check(
@@ -204,9 +211,6 @@ def robust_check(
     flights = [mission_legs(m, frame, problem) for m in missions]
     legs = [cut_corners(f.legs, params.acceptance_radius_m)[0] for f in flights]
     return evaluate(_flown_problem(robust, flights), legs)
-
-
-_MAX_FIT_ROUNDS = 6
 
 
 def build_missions(
@@ -248,24 +252,8 @@ def build_missions(
         items = _items_for(vehicle, frame, fleet, pilot, params.acceptance_radius_m)
         drafts.append(_mission(k, firmware, frame, items, fleet))
     flights = [mission_legs(m, frame, problem) for m in drafts]
-    hovers = [{j for j, leg in enumerate(f.legs) if leg.kind is LegKind.HOVER} for f in flights]
-    stops: list[set[int]] = [set() for _ in flights]
-    for _ in range(_MAX_FIT_ROUNDS):
-        cut = [
-            cut_corners(f.legs, params.acceptance_radius_m, hovers[k] - stops[k])
-            for k, f in enumerate(flights)
-        ]
-        fitted = fit_hovers(sizing, [legs for legs, _ in cut], pilot.hover_s, keep_unneeded=True)
-        hover_s: dict[tuple[int, int], float] = {
-            (k, cut[k][1][j]): s for (k, j), s in fitted.hover_s.items()
-        }
-        grown = False
-        for (k, j), s in hover_s.items():
-            if s > 0 and j not in stops[k]:
-                stops[k].add(j)
-                grown = True
-        if not grown:
-            break
+    fit = fit_stops(sizing, [f.legs for f in flights], params.acceptance_radius_m, pilot.hover_s)
+    stops, hover_s = fit.stops, fit.hover_s
     missions = []
     for k, (draft, flight) in enumerate(zip(drafts, flights, strict=True)):
         # A stop keeps its loiter even where the data is in by the time it gets there.

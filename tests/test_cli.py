@@ -20,7 +20,7 @@ DATA = Path(__file__).parent / "data"
 def test_plan_writes_plan_json_and_prints_a_table(tmp_path: Path, capsys) -> None:
     assert main(["plan", str(DATA / "small.toml"), "--out", str(tmp_path / "out")]) == 0
     printed = capsys.readouterr().out
-    assert "scenario small: 4 sensors, 2 vehicles, algorithm ftpm" in printed
+    assert "scenario small: 4 sensors, 2 vehicles, algorithm vrp" in printed  # the default
     assert "longest mission" in printed
     doc = json.loads((tmp_path / "out" / "plan.json").read_text())
     assert len(doc["vehicles"]) == 2

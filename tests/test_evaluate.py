@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from scipy.integrate import quad
 
 from ftpgcs.planning.evaluate import evaluate
 from ftpgcs.planning.plan import Leg, LegKind
-from ftpgcs.planning.radio import rate
-from tests.conftest import PAPER_RADIO, make_problem
+from ftpgcs.planning.radio import leg_data, rate
+from ftpgcs.planning.solve import plan_balanced
+from tests.conftest import PAPER_RADIO, make_problem, random_field
 
 H = 60.0
 
@@ -64,3 +66,22 @@ def test_forbidden_moves_are_reported() -> None:
     assert any("leg 2" in v and "diagonal" in v for v in problems)
     assert any("leg 3" in v and "outside any data area" in v for v in problems)
     assert any("leg 4" in v and "below the lowest dive altitude" in v for v in problems)
+
+
+def test_the_fleet_at_once_gives_what_each_leg_gives_alone() -> None:
+    # The evaluator integrates every (leg, sensor) pair of the fleet in one go; each leg
+    # flown alone through leg_data must give the same data and the same times.
+    rng = np.random.default_rng(5)
+    p = make_problem(random_field(rng, 40, size_m=2500.0), rng.uniform(1.0, 3.0, 40), 4)
+    fleet_legs = [list(v.legs) for v in plan_balanced(p).vehicles]
+    result = evaluate(p, fleet_legs)
+    f, r = p.fleet, p.disk_radius_m
+    for k, legs in enumerate(fleet_legs):
+        h0, h = f.min_alt_m, f.cruise_alt_m
+        alone = sum(
+            leg_data(leg.start, leg.end, leg.duration_s(f), p.xy_m, p.radio, r, h0, h)
+            for leg in legs
+        )
+        assert result.collected[k] == pytest.approx(alone, rel=1e-9, abs=1e-12)
+        assert result.vehicle_time_s[k] == sum(leg.duration_s(f) for leg in legs)
+    assert result.all_collected and not result.violations

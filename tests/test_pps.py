@@ -132,3 +132,32 @@ def test_the_paper_grid_refuses_to_exhaust_the_machine() -> None:
     p = make_problem([(0.0, 0.0)], [1.0])
     with pytest.raises(PlanningError, match="algorithm balanced"):
         paper_grid(p, grid_n=1000)  # 112 million nodes for the paper's Fig. 7 fleet
+
+
+@pytest.mark.parametrize("data_range", [(1.0, 3.0), (20.0, 40.0), (2.0, 2.0)])
+def test_searches_over_few_cells_equal_the_search_over_every_cell(
+    data_range: tuple[float, float],
+) -> None:
+    # The per-sensor minima prune cells by ranges of V; the result must be the full search's,
+    # bit for bit, down to which cell wins a tie (equal data: every sensor ties).
+    rng = np.random.default_rng(11)
+    n = 300
+    xy = np.stack([np.arange(n) * 200.0, np.zeros(n)], axis=1)
+    data = rng.uniform(*data_range, n)
+    p = make_problem(xy, data, radio=PAPER_RADIO)
+    g = paper_grid(p, 20)
+    inv_rate = 1.0 / g.rate
+    base = g.travel_s - g.data_out * inv_rate
+    s = ppsa(p, g)
+    for i, v in enumerate(p.data):
+        cost = np.where(g.data_out < v, base + v * inv_rate, np.inf)
+        k = int(np.argmin(cost))
+        t, l = np.unravel_index(k, cost.shape)
+        assert (s.time_s[i], s.depth_m[i], s.dive_m[i]) == (cost.flat[k], g.x_m[t], g.w_m[l])
+    u = uniform_grid(p, 120, 80)
+    lower = pps_lower_bound(p, u)
+    upper = pps_upper_bound(p, u)
+    near, far_data, far_inv = u.travel_s[:-1, :-1], u.data_in[1:, 1:], 1.0 / u.rate[1:, 1:]
+    for i, v in enumerate(p.data):
+        assert lower[i] == np.min(near + np.maximum(v - far_data, 0.0) * far_inv)
+        assert upper[i] == np.min(u.travel_s + np.maximum(v - u.data_out, 0.0) * (1.0 / u.rate))

@@ -15,7 +15,7 @@ from ftpgcs.autopilots import autopilot
 from ftpgcs.bench.paper import random_instance
 from ftpgcs.cli import main
 from ftpgcs.geodesy import LocalFrame
-from ftpgcs.mission import Firmware, build_missions, robust_check
+from ftpgcs.mission import Firmware, build_missions, flown_problem, robust_check
 from ftpgcs.planning.corners import cut_corners
 from ftpgcs.planning.plan import Leg, LegKind
 from ftpgcs.planning.problem import Fleet, Radio
@@ -111,14 +111,16 @@ def test_plans_made_without_a_margin_lose_sensors_in_real_flight() -> None:
     assert _lost(p, plan(p, "ftpm")) >= 3
 
 
-@pytest.mark.parametrize("algorithm", ["ftpm", "ftpsa", "balanced"])
+@pytest.mark.parametrize("algorithm", ["ftpm", "ftpsa", "balanced", "vrp"])
 @pytest.mark.parametrize("firmware", list(Firmware))
 @pytest.mark.parametrize("field", ["fig7", "hover-heavy"])
 def test_every_planners_missions_pass_the_robust_check(
     algorithm: str, firmware: Firmware, field: str
 ) -> None:
     p = fig7_field(3, vehicles=3) if field == "fig7" else hover_heavy_field(5, vehicles=2)
-    built = build_missions(robust_plan(p, algorithm), p, FRAME, firmware)
+    pilot = autopilot(firmware)
+    planned = plan(flown_problem(p, pilot, pilot.defaults), algorithm)  # as `ftpgcs plan` does
+    built = build_missions(planned, p, FRAME, firmware)
     check = robust_check(built.missions, FRAME, p, autopilot(firmware).defaults)
     assert check.all_collected and check.violations == ()
     assert built.robust.all_collected

@@ -50,7 +50,9 @@ DISARMED = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 
 
 def _plan_dir(tmp: Path, firmware: str = "ardupilot", scenario: Path = DATA / "small.toml") -> Path:
-    assert cli_main(["plan", str(scenario), "--out", str(tmp), "--firmware", firmware]) == 0
+    # FTPM's plan of small.toml: the phase sequences below are those of its two hovers.
+    args = ["plan", str(scenario), "--out", str(tmp), "--firmware", firmware, "--algorithm", "ftpm"]
+    assert cli_main(args) == 0
     return tmp
 
 

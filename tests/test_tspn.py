@@ -85,3 +85,33 @@ def test_touching_point_on_a_chord_and_on_the_circle() -> None:
 def test_a_single_disk_is_touched_at_its_nearest_point() -> None:
     tour = solve_tspn(np.array([[300.0, 400.0]]), R, np.zeros(2))
     assert tour.length_m == pytest.approx(2 * (500.0 - R), rel=1e-9)
+
+
+def _closed_length(xy: np.ndarray, order: list[int]) -> float:
+    path = xy[[*order, order[0]]]
+    return float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+
+
+def test_kicks_only_keep_shorter_tours_and_are_reproducible() -> None:
+    xy = np.random.default_rng(8).uniform(0.0, 5000.0, (400, 2))
+    plain = improve_order(xy, list(range(400)))
+    kicked = improve_order(xy, plain, kicks=800, seed=3)
+    assert sorted(kicked) == list(range(400))
+    assert _closed_length(xy, kicked) < _closed_length(xy, plain)
+    assert improve_order(xy, plain, kicks=800, seed=3) == kicked
+    # A local optimum stays one: without kicks the search finds nothing more to do.
+    assert _closed_length(xy, improve_order(xy, kicked)) == pytest.approx(
+        _closed_length(xy, kicked)
+    )
+
+
+def test_a_large_field_is_toured_quickly_and_touches_every_disk() -> None:
+    # 3000 disks, kicks included, in a couple of seconds (Or-opt used to be quadratic).
+    rng = np.random.default_rng(9)
+    side = 2000.0 * np.sqrt(3000 / 60)
+    grid = np.stack(np.meshgrid(np.arange(60), np.arange(50)), axis=-1).reshape(-1, 2)
+    centres = grid * (side / 60) + rng.uniform(0, side / 60 - 2 * R, grid.shape)
+    tour = solve_tspn(centres, R, np.full(2, side / 2))
+    assert sorted(tour.order.tolist()) == list(range(len(centres)))
+    dist = np.hypot(*(tour.points_m - centres[tour.order]).T)
+    assert np.all(dist <= R + 1e-6)

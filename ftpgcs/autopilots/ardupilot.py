@@ -131,6 +131,7 @@ class ArduCopter(Autopilot):
     )
     max_hover_s: ClassVar[float] = float(_UINT16_MAX)
     min_hover_s: ClassVar[float] = 1.0  # whole seconds
+    hover_step_s: ClassVar[float] = 1.0  # whole seconds
     altitude_resolution_m: ClassVar[float] = 0.01
     vertical_speed_items: ClassVar[bool] = True
     waypoint_acceptance_param2: ClassVar[bool] = False

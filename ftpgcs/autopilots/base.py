@@ -93,6 +93,8 @@ class Autopilot(ABC):
     max_hover_s: ClassVar[float]
     min_hover_s: ClassVar[float]
     """The shortest hover it holds at the point: where the robustness model needs a stop."""
+    hover_step_s: ClassVar[float]
+    """The step ``hover_s`` rounds hover times up to."""
     altitude_resolution_m: ClassVar[float]
     """The step in which it keeps an item's altitude."""
     vertical_speed_items: ClassVar[bool]

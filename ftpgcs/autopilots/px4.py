@@ -119,6 +119,7 @@ class Px4(Autopilot):
     # PX4 flies through a loiter of 1 s or less (passing 0.04-0.64 m from it at 1.3-1.9 m/s
     # on SITL) rather than stopping: a hover that must be a stop is at least this long.
     min_hover_s: ClassVar[float] = 1.5
+    hover_step_s: ClassVar[float] = 0.1  # tenths, as hover_s writes them
     altitude_resolution_m: ClassVar[float] = 1e-3
     vertical_speed_items: ClassVar[bool] = False
     # Every pass-by waypoint carries the radius the robustness model assumes, so that the

@@ -88,8 +88,16 @@ def lower_bound_s(problem: Problem, pps_bounds_s: FloatArray | None = None) -> f
     gap_tree = mst_length(points, offset=r, shift_m=2 * r)
     vertical = 2.0 * h / vh
     total = vertical + (gap_tree / vf + float(in_pps.sum())) / fleet.vehicles
-    reach = vertical + 2.0 * float(np.max(np.maximum(np.hypot(*xy.T) - r, 0.0))) / vf
-    return max(total, reach)
+    return max(total, reach_bound_s(problem))
+
+
+def reach_bound_s(problem: Problem) -> float:
+    """The reach bound alone: some copter flies to the farthest disk and back, climbs
+    included. Where a plan's longest mission meets it, no fleet of any size does better."""
+    fleet = problem.fleet
+    gap = np.maximum(np.hypot(*problem.xy_m.T) - problem.disk_radius_m, 0.0)
+    vertical = 2.0 * fleet.cruise_alt_m / fleet.vertical_speed_m_s
+    return vertical + 2.0 * float(np.max(gap)) / fleet.horizontal_speed_m_s
 
 
 def paper_lower_bound_s(problem: Problem, ppsa_times_s: FloatArray) -> float:

@@ -16,13 +16,15 @@ from scipy.spatial import cKDTree
 
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind
 from ftpgcs.planning.problem import Problem
-from ftpgcs.planning.radio import leg_data
+from ftpgcs.planning.radio import pair_data
 
 FloatArray = NDArray[np.float64]
 
 # Collected data may fall short of V by rounding only: a relative 1e-9.
 DATA_TOLERANCE = 1e-9
 _ALT_TOL_M = 1e-6
+# Legs whose altitude change is their job: no cruise-altitude rule applies (corners: diagonal).
+_UNCHECKED = frozenset({LegKind.CORNER, LegKind.TAKEOFF, LegKind.LAND})
 
 
 def collected_mask(total: ArrayLike, required: ArrayLike) -> NDArray[np.bool_]:
@@ -76,45 +78,71 @@ def evaluate(problem: Problem, fleet_legs: Sequence[Sequence[Leg]] | FlightPlan)
     h, h0 = fleet.cruise_alt_m, fleet.min_alt_m
     xy = problem.xy_m
     tree = cKDTree(xy)
-    collected = np.zeros((len(fleet_legs), problem.n))
+    m = len(fleet_legs)
+    collected = np.zeros((m, problem.n))
+    legs = [leg for vehicle_legs in fleet_legs for leg in vehicle_legs]
+    durations = [leg.duration_s(fleet) for leg in legs]
     times: list[float] = []
-    violations: list[str] = []
-    for k, legs in enumerate(fleet_legs):
+    at = 0
+    for vehicle_legs in fleet_legs:
         total = 0.0
-        for j, leg in enumerate(legs):
-            duration = leg.duration_s(fleet)
-            total += duration
-            _check_leg(problem, tree, leg, k, j, violations)
-            start = np.asarray(leg.start)
-            end = np.asarray(leg.end)
-            mid = 0.5 * (start[:2] + end[:2])
-            reach = r + 0.5 * leg.horizontal_m + 1e-6
-            near = tree.query_ball_point(mid, reach)
-            if near:
-                idx = np.asarray(near, dtype=np.int64)
-                got = leg_data(start, end, duration, xy[idx], problem.radio, r, h0, h)
-                collected[k, idx] += got
+        for duration in durations[at : at + len(vehicle_legs)]:
+            total += duration  # in leg order, as the vehicle flies them
         times.append(total)
+        at += len(vehicle_legs)
+    violations = _violations(problem, tree, fleet_legs)
+    if legs:
+        vehicle = np.repeat(np.arange(m), [len(v) for v in fleet_legs])
+        start = np.array([leg.start for leg in legs], dtype=float)
+        end = np.array([leg.end for leg in legs], dtype=float)
+        horizontal = np.array([leg.horizontal_m for leg in legs])
+        # Every sensor whose disk the leg may cross: within r of the leg, so within r plus
+        # half its length of its midpoint. One query for every leg of the fleet.
+        mid = 0.5 * (start[:, :2] + end[:, :2])
+        near = tree.query_ball_point(mid, r + 0.5 * horizontal + 1e-6, return_sorted=True)
+        counts = np.fromiter((len(x) for x in near), dtype=np.int64, count=len(legs))
+        if counts.sum():
+            leg = np.repeat(np.arange(len(legs)), counts)
+            sensor = np.concatenate([np.asarray(x, dtype=np.int64) for x in near if x])
+            seconds = np.asarray(durations)[leg]
+            got = pair_data(start[leg], end[leg], seconds, xy[sensor], problem.radio, r, h0, h)
+            # Pairs come in leg order, so each sensor's sum adds up as the flights go.
+            np.add.at(collected, (vehicle[leg], sensor), got)
     return Evaluation(tuple(times), collected, problem.data.copy(), tuple(violations))
 
 
-def _check_leg(
-    problem: Problem, tree: cKDTree, leg: Leg, k: int, j: int, violations: list[str]
-) -> None:
+def _violations(problem: Problem, tree: cKDTree, fleet_legs: Sequence[Sequence[Leg]]) -> list[str]:
+    """Moves the model forbids, in flight order."""
     fleet = problem.fleet
-    if leg.kind is LegKind.CORNER:
-        return  # how a legal corner is flown: diagonal by nature
-    where = f"vehicle {k + 1} leg {j + 1} ({leg.kind})"
-    if leg.horizontal_m > 1e-6 and leg.vertical_m > 1e-6:
-        violations.append(f"{where} is diagonal: it both climbs and moves")
-        return
-    if leg.kind in (LegKind.TAKEOFF, LegKind.LAND):
-        return
-    low = min(leg.start[2], leg.end[2])
-    if low < fleet.cruise_alt_m - _ALT_TOL_M:
-        # Below the cruise altitude only straight down inside a cylinder, not under h0.
-        dist, _ = tree.query(leg.start[:2])
-        if dist > problem.disk_radius_m + 1e-6:
-            violations.append(f"{where} leaves the cruise altitude outside any data area")
-        if low < fleet.min_alt_m - _ALT_TOL_M:
-            violations.append(f"{where} goes below the lowest dive altitude h0")
+    h_low = fleet.cruise_alt_m - _ALT_TOL_M
+    # Which legs leave the cruise altitude, and so must start inside a disk: one query.
+    low = [
+        (k, j)
+        for k, legs in enumerate(fleet_legs)
+        for j, leg in enumerate(legs)
+        if leg.kind not in _UNCHECKED and min(leg.start[2], leg.end[2]) < h_low
+    ]
+    starts = np.array([fleet_legs[k][j].start[:2] for k, j in low], dtype=float).reshape(-1, 2)
+    dist = tree.query(starts)[0].tolist() if len(low) else []
+    distance = dict(zip(low, dist, strict=True))
+    violations: list[str] = []
+    for k, legs in enumerate(fleet_legs):
+        for j, leg in enumerate(legs):
+            if leg.kind is LegKind.CORNER:
+                continue  # how a legal corner is flown: diagonal by nature
+            if leg.horizontal_m > 1e-6 and leg.vertical_m > 1e-6:
+                violations.append(f"{_where(k, j, leg)} is diagonal: it both climbs and moves")
+                continue
+            if (k, j) not in distance:
+                continue
+            where = _where(k, j, leg)
+            # Below the cruise altitude only straight down inside a cylinder, not under h0.
+            if distance[(k, j)] > problem.disk_radius_m + 1e-6:
+                violations.append(f"{where} leaves the cruise altitude outside any data area")
+            if min(leg.start[2], leg.end[2]) < fleet.min_alt_m - _ALT_TOL_M:
+                violations.append(f"{where} goes below the lowest dive altitude h0")
+    return violations
+
+
+def _where(k: int, j: int, leg: Leg) -> str:
+    return f"vehicle {k + 1} leg {j + 1} ({leg.kind})"

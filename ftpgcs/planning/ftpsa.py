@@ -7,6 +7,7 @@ the hover points' projections q_i.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,9 @@ from ftpgcs.planning.route import Stop
 from ftpgcs.planning.tspn import TspnTour, solve_tspn
 
 FloatArray = NDArray[np.float64]
+
+Tspn = Callable[[FloatArray, float, FloatArray], TspnTour]
+"""A TSPN solver: (centres, radius, depot) -> tour."""
 
 EDGE_MARGIN_M = 0.5
 """Hover points stay this far inside their disk, so that rounding coordinates to 1e-7 deg
@@ -81,12 +85,15 @@ def entry_points(tour: TspnTour, centres_m: FloatArray, r_m: float) -> FloatArra
     return out
 
 
-def ftpsa_tour(problem: Problem, pps: PpsSolution | None = None) -> SingleTour:
-    """Algorithm 2 up to the tour through the hover projections."""
+def ftpsa_tour(
+    problem: Problem, pps: PpsSolution | None = None, tspn: Tspn = solve_tspn
+) -> SingleTour:
+    """Algorithm 2 up to the tour through the hover projections; ``tspn`` draws the tour of
+    the disks (tspn.py's by default, as the paper's planners use)."""
     r = problem.disk_radius_m
     centres = problem.xy_m
     solution = ppsa(problem) if pps is None else pps
-    tour = counter_clockwise(solve_tspn(centres, r, np.zeros(2)))
+    tour = counter_clockwise(tspn(centres, r, np.zeros(2)))
     entries_in_order = entry_points(tour, centres, r)
     entry = np.empty_like(centres)
     entry[tour.order] = entries_in_order

@@ -17,7 +17,7 @@ from ftpgcs.errors import PlanningError
 from ftpgcs.planning.evaluate import Evaluation, evaluate
 from ftpgcs.planning.plan import Leg, LegKind
 from ftpgcs.planning.problem import Problem
-from ftpgcs.planning.radio import hover_rate
+from ftpgcs.planning.radio import hover_rates
 
 # Ask for a hair more than the exact rest, so that float rounding never leaves a sensor short.
 _SAFETY = 1e-6
@@ -56,27 +56,38 @@ def fit_hovers(
     ]
     flight = evaluate(problem, zeroed)
     missing = np.maximum(flight.required * (1 + _SAFETY) - flight.total, 0.0)
-    # Per sensor, the planner's hovers as (vehicle, leg, rate, planned data).
-    shares: dict[int, list[tuple[int, int, float, float]]] = {}
-    for k, legs in enumerate(fleet_legs):
-        for j, leg in enumerate(legs):
-            if leg.kind is LegKind.HOVER and leg.sensor is not None:
-                c = hover_rate(leg.start, problem.xy_m[leg.sensor], problem.radio)
-                shares.setdefault(leg.sensor, []).append((k, j, c, leg.hover_s * c))
-    new_hover: dict[tuple[int, int], float] = {}
-    lengthened = []
-    for i in np.flatnonzero(missing > 0).tolist():
-        if i not in shares:
-            raise PlanningError(
-                f"sensor {problem.sensors[i].id!r} lacks {missing[i]:.6g} of its data and no "
-                "vehicle hovers there"
-            )
-        planned = sum(s[3] for s in shares[i])
-        if planned * (1 + 1e-9) < missing[i]:
-            lengthened.append(i)
-        for k, j, c, data in shares[i]:
-            part = data / planned if planned > 0 else 1.0 / len(shares[i])
-            new_hover[(k, j)] = float(round_up(float(missing[i]) * part / c))
+    # The planner's hovers, in flight order: where, for which sensor, and what they gather.
+    where = [
+        (k, j)
+        for k, legs in enumerate(fleet_legs)
+        for j, leg in enumerate(legs)
+        if leg.kind is LegKind.HOVER and leg.sensor is not None
+    ]
+    hovers = [fleet_legs[k][j] for k, j in where]
+    sensor = np.array([leg.sensor for leg in hovers], dtype=np.int64)
+    at = np.array([leg.start for leg in hovers], dtype=float).reshape(-1, 3)
+    c = hover_rates(at, problem.xy_m[sensor], problem.radio)
+    data = np.array([leg.hover_s for leg in hovers], dtype=float) * c
+    planned = np.bincount(sensor, weights=data, minlength=problem.n)
+    shares = np.bincount(sensor, minlength=problem.n)
+    short = missing > 0
+    alone = np.flatnonzero(short & (shares == 0))
+    if len(alone):
+        i = int(alone[0])
+        raise PlanningError(
+            f"sensor {problem.sensors[i].id!r} lacks {missing[i]:.6g} of its data and no "
+            "vehicle hovers there"
+        )
+    lengthened = np.flatnonzero(short & (planned * (1 + 1e-9) < missing)).tolist()
+    # Sensors served by several hovers keep the planner's proportions between them.
+    total = planned[sensor]
+    part = np.where(total > 0, data / np.where(total > 0, total, 1.0), 1.0 / shares[sensor])
+    needed = missing[sensor] * part / c
+    new_hover = {
+        key: float(round_up(float(s)))
+        for key, s, i in zip(where, needed.tolist(), sensor.tolist(), strict=True)
+        if short[i]
+    }
     legs_out = []
     for k, legs in enumerate(fleet_legs):
         kept = []

@@ -131,13 +131,7 @@ def ppsa(problem: Problem, grid: PpsGrid | None = None) -> PpsSolution:
     g = paper_grid(problem) if grid is None else grid
     inv_rate = 1.0 / g.rate
     base = g.travel_s - g.data_out * inv_rate  # E = base + V / C where data_out < V
-    n = problem.n
-    best = np.zeros(n, dtype=np.int64)
-    time = np.zeros(n)
-    for i, v in enumerate(problem.data):
-        cost = np.where(g.data_out < v, base + v * inv_rate, np.inf)
-        k = int(np.argmin(cost))
-        best[i], time[i] = k, cost.flat[k]
+    best, time = _argmin_per_value(problem.data, _Gated(base.ravel(), inv_rate.ravel(), g))
     t, l = np.unravel_index(best, g.rate.shape)
     flight = g.data_out[t, l]
     hover = (problem.data - flight) * inv_rate[t, l]
@@ -156,10 +150,8 @@ def pps_lower_bound(problem: Problem, grid: PpsGrid | None = None) -> FloatArray
     near = g.travel_s[:-1, :-1]
     far_data = g.data_in[1:, 1:]
     far_inv_rate = 1.0 / g.rate[1:, 1:]
-    out = np.empty(problem.n)
-    for i, v in enumerate(problem.data):
-        out[i] = float(np.min(near + np.maximum(v - far_data, 0.0) * far_inv_rate))
-    return out
+    hinge = _Hinge(near.ravel(), far_data.ravel(), far_inv_rate.ravel())
+    return _argmin_per_value(problem.data, hinge)[1]
 
 
 def pps_upper_bound(problem: Problem, grid: PpsGrid) -> FloatArray:
@@ -169,7 +161,87 @@ def pps_upper_bound(problem: Problem, grid: PpsGrid) -> FloatArray:
     the optimum; with a fine grid this is the "fine search" that Theorem 2 compares PPSA with.
     """
     inv_rate = 1.0 / grid.rate
-    out = np.empty(problem.n)
-    for i, v in enumerate(problem.data):
-        out[i] = float(np.min(grid.travel_s + np.maximum(v - grid.data_out, 0.0) * inv_rate))
-    return out
+    hinge = _Hinge(grid.travel_s.ravel(), grid.data_out.ravel(), inv_rate.ravel())
+    return _argmin_per_value(problem.data, hinge)[1]
+
+
+# Each sensor's search above is a minimum over the grid's cells of a cost that depends only
+# on its data V. Done sensor by sensor it costs n x cells (10,000 sensors x 160,000 cells is
+# minutes). Sensors sorted by V are taken in groups; for a group's range [lo, hi] of V, a
+# cell can only win if its least cost over the range is at most an upper bound of the best
+# cost over the range, and only those few cells are searched. Float addition and
+# multiplication are monotone, so the pruning is exact: the same minimum, the same cell
+# (the first one in grid order among equals), bit for bit, as the search over every cell.
+
+_GROUPS = 8  # ranges of V to start with; a range whose search costs too much is halved
+_SPLIT = 4  # halve a range when its search costs more than this many passes over the grid
+_BLOCK = 1 << 21  # most (sensor, cell) costs held at once
+
+
+class _Hinge:
+    """cost(V) = a + max(V - b, 0) * c per cell: a travel, then the hover for what is left."""
+
+    def __init__(self, a: FloatArray, b: FloatArray, c: FloatArray) -> None:
+        self.a, self.b, self.c = a, b, c
+        self.size = len(a)
+
+    def costs(self, v: FloatArray, cells: NDArray[np.intp]) -> FloatArray:
+        """(k, cells) costs for the (k, 1) data ``v``."""
+        return np.asarray(self.a[cells] + np.maximum(v - self.b[cells], 0.0) * self.c[cells])
+
+    def least(self, lo: float, hi: float) -> FloatArray:
+        """Per cell, its least cost over V in [lo, hi] (costs grow with V)."""
+        return np.asarray(self.a + np.maximum(lo - self.b, 0.0) * self.c)
+
+    def best_at_most(self, lo: float, hi: float) -> float:
+        """An upper bound of the best cost for any V in [lo, hi]."""
+        return float(np.min(self.a + np.maximum(hi - self.b, 0.0) * self.c))
+
+
+class _Gated:
+    """PPSA's cost(V) = base + V * c, for cells whose round trip gathers less than V."""
+
+    def __init__(self, base: FloatArray, c: FloatArray, grid: PpsGrid) -> None:
+        self.base, self.c, self.gate = base, c, grid.data_out.ravel()
+        self.size = len(base)
+
+    def costs(self, v: FloatArray, cells: NDArray[np.intp]) -> FloatArray:
+        cost = self.base[cells] + v * self.c[cells]
+        return np.asarray(np.where(self.gate[cells] < v, cost, np.inf))
+
+    def least(self, lo: float, hi: float) -> FloatArray:
+        # A cell opens once V passes its gate; from there its cost grows with V.
+        cost = self.base + np.maximum(lo, self.gate) * self.c
+        return np.asarray(np.where(self.gate < hi, cost, np.inf))
+
+    def best_at_most(self, lo: float, hi: float) -> float:
+        # Cells open at lo stay open up to hi, where they cost the most.
+        return float(np.min(np.where(self.gate < lo, self.base + hi * self.c, np.inf)))
+
+
+def _argmin_per_value(
+    values: FloatArray, family: _Hinge | _Gated
+) -> tuple[NDArray[np.intp], FloatArray]:
+    """Per value, the first cell of least cost and that cost, searching few cells per value."""
+    n = len(values)
+    order = np.argsort(values, kind="stable")
+    best = np.zeros(n, dtype=np.intp)
+    cost = np.zeros(n)
+    todo = np.array_split(order, min(_GROUPS, n))
+    while todo:
+        chunk = todo.pop()
+        v = values[chunk]
+        lo, hi = float(v[0]), float(v[-1])
+        cells = np.flatnonzero(family.least(lo, hi) <= family.best_at_most(lo, hi))
+        if len(chunk) > 1 and len(chunk) * len(cells) > _SPLIT * family.size:
+            # A wide range of V on a flat cost leaves many candidates: narrow it.
+            todo += np.array_split(chunk, 2)
+            continue
+        step = max(1, _BLOCK // max(len(cells), 1))
+        for at in range(0, len(chunk), step):
+            rows = chunk[at : at + step]
+            c = family.costs(values[rows][:, None], cells)
+            k = np.argmin(c, axis=1)
+            best[rows] = cells[k]
+            cost[rows] = c[np.arange(len(rows)), k]
+    return best, cost

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -108,18 +108,51 @@ class Sensor:
 
 
 @dataclass(frozen=True)
+class FlightRules:
+    """How an autopilot flies a plan, as the robustness model sees it (besides the error e).
+
+    ``acceptance_radius_m`` (a): every waypoint it passes without stopping is cut by a chord
+    from a before it to a after it. ``min_stop_s``: the shortest hover it holds (a stop).
+    ``hover_step_s``: the step its hover times are rounded up to (0: any time).
+    """
+
+    acceptance_radius_m: float = 0.0
+    min_stop_s: float = 0.0
+    hover_step_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("acceptance_radius_m", "min_stop_s", "hover_step_s"):
+            value = getattr(self, name)
+            _finite(f"autopilot.{name}", value)
+            if value < 0:
+                raise ScenarioError(f"must be >= 0, got {value!r}", field=f"autopilot.{name}")
+
+    def stop_s(self, need_s: float) -> float:
+        """A hover of ``need_s`` as held: rounded up to the step, at least the shortest stop."""
+        held = need_s
+        if self.hover_step_s > 0 and need_s > 0:
+            held = math.ceil(need_s / self.hover_step_s - 1e-9) * self.hover_step_s
+        return max(held, self.min_stop_s)
+
+
+@dataclass(frozen=True)
 class Problem:
     """A whole instance: the paper's S, V, R, W, gamma0, alpha, m, h, h0, v_f, v_h; s0 = origin.
 
     ``position_error_m`` (e) is the robustness margin: how far a real copter may be from where
     it means to be. Every data-collection disk shrinks by e (``disk_radius_m``), so a plan
     made and checked in this problem still collects everything when the copter is e off.
+
+    ``flight`` is how the autopilot will fly the plan (corners cut, shortest stop, hover
+    step): planners that judge their candidates as flown read it (see planning/flown.py).
+    The default is the paper's model, where a copter flies exactly what is drawn.
     """
 
     radio: Radio
     fleet: Fleet
     sensors: tuple[Sensor, ...]
     position_error_m: float = 0.0
+    flight: FlightRules = field(default_factory=FlightRules)
 
     def __post_init__(self) -> None:
         if not self.sensors:
@@ -197,6 +230,10 @@ class Problem:
             vertical_speed_m_s=vertical_speed_m_s,
         )
         return replace(self, fleet=fleet)
+
+    def with_flight(self, flight: FlightRules) -> Problem:
+        """The same field, flown by autopilots with these rules."""
+        return replace(self, flight=flight)
 
     def with_position_error(self, position_error_m: float) -> Problem:
         """The same field with every disk shrunk by ``position_error_m`` (0: the paper's)."""

@@ -38,32 +38,87 @@ def rate(distance_m: ArrayLike, radio: Radio) -> FloatArray:
 def _clip_to_cylinder(
     start: FloatArray, end: FloatArray, sensor_xy: FloatArray, r_m: float, h0_m: float, h_m: float
 ) -> tuple[FloatArray, FloatArray]:
-    """Parameter interval [s0, s1] of the segment inside each sensor's cylinder (s0 >= s1: none)."""
+    """Per (leg, sensor) row, the interval [s0, s1] of the leg inside the sensor's cylinder.
+
+    ``start`` and ``end`` are (k, 3), ``sensor_xy`` is (k, 2); s0 >= s1: no part inside.
+    """
     tol = 1e-9
     delta = end - start
-    rel = start[None, :2] - sensor_xy  # (k, 2)
-    a = float(delta[0] ** 2 + delta[1] ** 2)
-    lo = np.zeros(len(sensor_xy))
-    hi = np.ones(len(sensor_xy))
-    if a > 0.0:
-        b = 2.0 * (rel @ delta[:2])
-        c = np.einsum("ij,ij->i", rel, rel) - (r_m + tol) ** 2
-        disc = b * b - 4.0 * a * c
-        root = np.sqrt(np.maximum(disc, 0.0))
-        lo = np.where(disc >= 0, np.maximum(lo, (-b - root) / (2 * a)), 1.0)
-        hi = np.where(disc >= 0, np.minimum(hi, (-b + root) / (2 * a)), 0.0)
-    else:
-        inside = np.einsum("ij,ij->i", rel, rel) <= (r_m + tol) ** 2
-        hi = np.where(inside, hi, 0.0)
-    dz = float(delta[2])
-    if dz != 0.0:
-        z_lo = (h0_m - tol - start[2]) / dz
-        z_hi = (h_m + tol - start[2]) / dz
-        z0, z1 = min(z_lo, z_hi), max(z_lo, z_hi)
-        lo, hi = np.maximum(lo, z0), np.minimum(hi, z1)
-    elif not h0_m - tol <= start[2] <= h_m + tol:
-        hi = np.zeros_like(hi)
-    return lo, hi
+    rel = start[:, :2] - sensor_xy
+    a = delta[:, 0] ** 2 + delta[:, 1] ** 2
+    b = 2.0 * (rel[:, 0] * delta[:, 0] + rel[:, 1] * delta[:, 1])
+    c = np.einsum("ij,ij->i", rel, rel) - (r_m + tol) ** 2
+    moving = a > 0.0
+    two_a = np.where(moving, 2 * a, 1.0)
+    disc = b * b - 4.0 * a * c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    crosses = disc >= 0
+    lo = np.where(moving & crosses, np.maximum(0.0, (-b - root) / two_a), 0.0)
+    lo = np.where(moving & ~crosses, 1.0, lo)
+    hi = np.where(moving, np.where(crosses, np.minimum(1.0, (-b + root) / two_a), 0.0), 1.0)
+    hi = np.where(~moving & (c > 0.0), 0.0, hi)  # standing outside the disk
+    dz = delta[:, 2]
+    vertical = dz != 0.0
+    safe_dz = np.where(vertical, dz, 1.0)
+    z_lo = (h0_m - tol - start[:, 2]) / safe_dz
+    z_hi = (h_m + tol - start[:, 2]) / safe_dz
+    lo = np.where(vertical, np.maximum(lo, np.minimum(z_lo, z_hi)), lo)
+    hi = np.where(vertical, np.minimum(hi, np.maximum(z_lo, z_hi)), hi)
+    level = (h0_m - tol <= start[:, 2]) & (start[:, 2] <= h_m + tol)
+    hi = np.where(~vertical & ~level, 0.0, hi)
+    return np.asarray(lo), np.asarray(hi)
+
+
+_PAIRS_PER_BLOCK = 4096  # (leg, sensor) rows integrated at once: 4096 x 96 nodes, a few MB
+
+
+def pair_data(
+    start_m: FloatArray,
+    end_m: FloatArray,
+    duration_s: FloatArray,
+    sensor_xy_m: FloatArray,
+    radio: Radio,
+    r_m: float,
+    h0_m: float,
+    h_m: float,
+) -> FloatArray:
+    """Per row, the data one sensor gives on one straight leg flown at constant speed.
+
+    Rows are (leg, sensor) pairs: ``start_m`` and ``end_m`` (k, 3), ``duration_s`` (k,),
+    ``sensor_xy_m`` (k, 2). A hover is a leg with ``start == end``. This is ``leg_data`` for
+    many legs at once, with the same arithmetic row by row.
+    """
+    start = np.asarray(start_m, dtype=float).reshape(-1, 3)
+    end = np.asarray(end_m, dtype=float).reshape(-1, 3)
+    duration = np.asarray(duration_s, dtype=float).reshape(-1)
+    sensors = np.asarray(sensor_xy_m, dtype=float).reshape(-1, 2)
+    out = np.zeros(len(sensors))
+    if len(sensors) == 0:
+        return out
+    lo, hi = _clip_to_cylinder(start, end, sensors, r_m, h0_m, h_m)
+    live = (duration > 0.0) & (hi > lo)
+    still = np.all(start == end, axis=1)
+    hover = np.flatnonzero(live & still)
+    if len(hover):
+        s = start[hover]
+        d = np.sqrt(np.sum((sensors[hover] - s[:, :2]) ** 2, axis=1) + s[:, 2] ** 2)
+        out[hover] = rate(d, radio) * duration[hover]
+    moving = np.flatnonzero(live & ~still)
+    fractions = np.linspace(0.0, 1.0, _PANELS + 1)[None, :]
+    for at in range(0, len(moving), _PAIRS_PER_BLOCK):
+        rows = moving[at : at + _PAIRS_PER_BLOCK]
+        # Gauss-Legendre on _PANELS equal panels of [lo, hi], for every row at once.
+        edges = lo[rows, None] + (hi - lo)[rows, None] * fractions
+        half = 0.5 * (edges[:, 1:] - edges[:, :-1])  # (k, P)
+        mid = 0.5 * (edges[:, 1:] + edges[:, :-1])
+        s = mid[:, :, None] + half[:, :, None] * _NODES[None, None, :]  # (k, P, N)
+        a = start[rows][:, None, None, :]
+        points = a + s[..., None] * (end[rows] - start[rows])[:, None, None, :]
+        rel = points[..., :2] - sensors[rows][:, None, None, :]
+        d = np.sqrt(np.sum(rel**2, axis=-1) + points[..., 2] ** 2)
+        weighted = rate(d, radio) * _WEIGHTS[None, None, :] * half[:, :, None]
+        out[rows] = np.sum(weighted, axis=(1, 2)) * duration[rows]
+    return out
 
 
 def leg_data(
@@ -81,31 +136,20 @@ def leg_data(
     ``start_m`` and ``end_m`` are (east, north, up) points; ``sensor_xy_m`` is (k, 2). A hover
     is a leg with ``start == end``.
     """
-    start = np.asarray(start_m, dtype=float)
-    end = np.asarray(end_m, dtype=float)
+    start = np.asarray(start_m, dtype=float).reshape(3)
+    end = np.asarray(end_m, dtype=float).reshape(3)
     sensors = np.asarray(sensor_xy_m, dtype=float).reshape(-1, 2)
-    out = np.zeros(len(sensors))
-    if duration_s <= 0.0 or len(sensors) == 0:
-        return out
-    lo, hi = _clip_to_cylinder(start, end, sensors, r_m, h0_m, h_m)
-    live = np.flatnonzero(hi > lo)
-    if len(live) == 0:
-        return out
-    if np.array_equal(start, end):
-        d = np.sqrt(np.sum((sensors[live] - start[:2]) ** 2, axis=1) + start[2] ** 2)
-        out[live] = rate(d, radio) * duration_s
-        return out
-    # Gauss-Legendre on _PANELS equal panels of [lo, hi], for every live sensor at once.
-    edges = lo[live, None] + (hi - lo)[live, None] * np.linspace(0.0, 1.0, _PANELS + 1)[None, :]
-    half = 0.5 * (edges[:, 1:] - edges[:, :-1])  # (k, P)
-    mid = 0.5 * (edges[:, 1:] + edges[:, :-1])
-    s = mid[:, :, None] + half[:, :, None] * _NODES[None, None, :]  # (k, P, N)
-    points = start[None, None, None, :] + s[..., None] * (end - start)[None, None, None, :]
-    rel = points[..., :2] - sensors[live][:, None, None, :]
-    d = np.sqrt(np.sum(rel**2, axis=-1) + points[..., 2] ** 2)
-    integral = np.sum(rate(d, radio) * _WEIGHTS[None, None, :] * half[:, :, None], axis=(1, 2))
-    out[live] = integral * duration_s
-    return out
+    k = len(sensors)
+    return pair_data(
+        np.broadcast_to(start, (k, 3)),
+        np.broadcast_to(end, (k, 3)),
+        np.full(k, float(duration_s)),
+        sensors,
+        radio,
+        r_m,
+        h0_m,
+        h_m,
+    )
 
 
 def hover_rate(point_m: ArrayLike, sensor_xy_m: ArrayLike, radio: Radio) -> float:
@@ -113,3 +157,10 @@ def hover_rate(point_m: ArrayLike, sensor_xy_m: ArrayLike, radio: Radio) -> floa
     p = np.asarray(point_m, dtype=float)
     s = np.asarray(sensor_xy_m, dtype=float)
     return float(rate(math.hypot(p[0] - s[0], p[1] - s[1], p[2]), radio))
+
+
+def hover_rates(points_m: FloatArray, sensor_xy_m: FloatArray, radio: Radio) -> FloatArray:
+    """C at each (k, 3) hover point for its (k, 2) sensor, as ``pair_data`` computes it."""
+    p = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    s = np.asarray(sensor_xy_m, dtype=float).reshape(-1, 2)
+    return rate(np.sqrt(np.sum((s - p[:, :2]) ** 2, axis=1) + p[:, 2] ** 2), radio)

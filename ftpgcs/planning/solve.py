@@ -10,13 +10,33 @@ import numpy as np
 from ftpgcs.errors import InputError
 from ftpgcs.planning.balanced import balanced_split
 from ftpgcs.planning.bounds import lower_bound_s, paper_lower_bound_s
+from ftpgcs.planning.flown import deepen_stops, flown_times_s
 from ftpgcs.planning.ftpm import split_tour
 from ftpgcs.planning.ftpsa import ftpsa_tour
 from ftpgcs.planning.hovers import fit_hovers
 from ftpgcs.planning.plan import FlightPlan, VehiclePlan
-from ftpgcs.planning.pps import BOUNDED_GRID_N, FloatArray, paper_grid, pps_lower_bound, ppsa
+from ftpgcs.planning.pps import (
+    BOUNDED_GRID_N,
+    FloatArray,
+    PpsSolution,
+    paper_grid,
+    pps_lower_bound,
+    ppsa,
+)
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.route import Stop, legs_for
+from ftpgcs.planning.tour import candidate_tours, lkh_tspn, retoured
+from ftpgcs.planning.tspn import tspn_candidates
+from ftpgcs.planning.vrp import (
+    ROUTING_SHARES_OF_RADIUS,
+    VRP_MAX_N,
+    Reroute,
+    ShareCost,
+    Visits,
+    partitions,
+    rebalance,
+    routing_model,
+)
 
 Planner = Callable[[Problem], FlightPlan]
 
@@ -51,31 +71,164 @@ def plan_ftpm_fleets(problem: Problem, fleet_sizes: Sequence[int]) -> dict[int, 
 def plan_balanced(problem: Problem) -> FlightPlan:
     """FTPSA's tour split for the shortest longest mission (balanced.py); never worse than
     FTPM on the same tour: where FTPM's split (which may share a hover) is shorter, it is kept.
-    PPSA runs on a grid that stops growing past BOUNDED_GRID_N sensors (pps.py).
+    PPSA runs on a grid that stops growing past BOUNDED_GRID_N sensors (pps.py). Up to
+    tspn.LEGACY_N sensors both of tspn.py's tours are split and the better plan kept.
     """
     pps = ppsa(problem, paper_grid(problem, min(problem.n, BOUNDED_GRID_N)))
-    tour = ftpsa_tour(problem, pps)
     visit_bounds = pps_lower_bound(problem)
     paper_bound = paper_lower_bound_s(problem, pps.time_s)
     m = problem.fleet.vehicles
-    balanced = certify(
-        problem, "balanced", balanced_split(tour, problem, m), paper_bound, visit_bounds
+    best: FlightPlan | None = None
+    # Each of tspn.py's tours: a shorter one does not always split into shorter missions.
+    for candidate in tspn_candidates(problem.xy_m, problem.disk_radius_m, np.zeros(2)):
+        tour = ftpsa_tour(problem, pps, lambda *_, tour=candidate: tour)
+        routes = balanced_split(tour, problem, m)
+        balanced = certify(problem, "balanced", routes, paper_bound, visit_bounds)
+        routes = split_tour(tour, problem.fleet, m)
+        ftpm = certify(problem, "ftpm", routes, paper_bound, visit_bounds)
+        if ftpm.max_time_s < balanced.max_time_s:
+            note = "balanced: FTPM's split of the same tour was shorter and is kept"
+            balanced = replace(ftpm, algorithm="balanced", notes=(*ftpm.notes, note))
+        if best is None or balanced.max_time_s < best.max_time_s:
+            best = balanced
+    assert best is not None
+    return best
+
+
+DEEPEN_WORTH_S = 3.0
+"""A stop shorter than this costs more (braking, the hover, accelerating) than moving the
+visit deeper until the legs gather its data (flown.deepen_stops)."""
+
+FTPM_CHECK_MAX_N = 150
+"""Up to this many sensors plan_vrp also plans FTPM itself (its grid grows as n^2) and keeps
+it when it is shorter; above, FTPM's split of plan_vrp's own tour stands in for it."""
+
+
+def _share(pps: PpsSolution, sensors: Sequence[int]) -> PpsSolution:
+    """PPSA's result for some of the sensors: each visit depends only on its sensor's data."""
+    idx = np.asarray(sensors, dtype=np.int64)
+    return PpsSolution(
+        pps.depth_m[idx], pps.dive_m[idx], pps.hover_s[idx], pps.time_s[idx], pps.flight_data[idx]
     )
-    ftpm = certify(problem, "ftpm", split_tour(tour, problem.fleet, m), paper_bound, visit_bounds)
-    if ftpm.max_time_s < balanced.max_time_s:
-        note = "balanced: FTPM's split of the same tour was shorter and is kept"
-        return replace(ftpm, algorithm="balanced", notes=(*ftpm.notes, note))
-    return balanced
+
+
+def _share_cost(problem: Problem, pps: PpsSolution) -> ShareCost:
+    """One copter's route for a share of the sensors, FTPSA-style (the shortest tour of the
+    share, PPSA's visits on it), and its exact time with the hovers the evaluator sizes."""
+    single = replace(problem, fleet=replace(problem.fleet, vehicles=1))
+    known: dict[frozenset[int], tuple[float, list[Stop]]] = {}
+
+    def cost(sensors: Sequence[int]) -> tuple[float, list[Stop]]:
+        if not sensors:
+            return 0.0, []
+        key = frozenset(sensors)
+        if key not in known:  # the search asks for the same share more than once
+            known[key] = tour_of(sensors)
+        return known[key]
+
+    def tour_of(sensors: Sequence[int]) -> tuple[float, list[Stop]]:
+        sub = replace(single, sensors=tuple(problem.sensors[i] for i in sensors))
+        tour = ftpsa_tour(sub, _share(pps, sensors), lkh_tspn)
+        fitted = fit_hovers(sub, [legs_for(tour.stops, sub.fleet)], keep_unneeded=True)
+        route = [replace(stop, sensor=sensors[stop.sensor or 0]) for stop in tour.stops]
+        return fitted.result.vehicle_time_s[0], route
+
+    return cost
+
+
+def _retoured(problem: Problem, pps: PpsSolution) -> Reroute:
+    """A route toured again from its order as edited (tour.retoured), PPSA's visits on it."""
+    single = replace(problem, fleet=replace(problem.fleet, vehicles=1))
+
+    def flown(stops: Sequence[Stop]) -> tuple[float, list[Stop]]:
+        sensors = [s.sensor for s in stops if s.sensor is not None]
+        if not sensors:
+            return 0.0, []
+        sub = replace(single, sensors=tuple(problem.sensors[i] for i in sensors))
+        points = np.array([(s.east_m, s.north_m) for s in stops if s.sensor is not None])
+        tour = ftpsa_tour(sub, _share(pps, sensors), retoured(points))
+        fitted = fit_hovers(sub, [legs_for(tour.stops, sub.fleet)], keep_unneeded=True)
+        route = [replace(stop, sensor=sensors[stop.sensor or 0]) for stop in tour.stops]
+        return fitted.result.vehicle_time_s[0], route
+
+    return flown
+
+
+def plan_vrp(problem: Problem) -> FlightPlan:
+    """The default: the shortest of several fleet plans, every one flown in the evaluator.
+
+    - FTPSA's visits on the shortest single tour (tour.py), split for the least longest
+      mission (balanced.py) and as FTPM splits it;
+    - for m > 1 and up to VRP_MAX_N sensors, every partition a min-max routing of the
+      sensors finds (vrp.py), each copter flying the shortest tour of its own share;
+    - FTPM itself, up to FTPM_CHECK_MAX_N sensors.
+
+    The best of these then has visits moved off its longest route while that helps, judged
+    exactly (vrp.rebalance). The plan with the shortest longest mission wins, ties going to
+    the least total flight time: never longer than FTPM's plan in the planning model.
+    """
+    pps = ppsa(problem, paper_grid(problem, BOUNDED_GRID_N))
+    visit_bounds = pps_lower_bound(problem)
+    paper_bound = paper_lower_bound_s(problem, pps.time_s)
+    m = problem.fleet.vehicles
+
+    def fly(routes: Sequence[Sequence[Stop]]) -> FlightPlan:
+        return certify(problem, "vrp", routes, paper_bound, visit_bounds)
+
+    def rank(p: FlightPlan) -> tuple[float, float]:
+        flown = flown_times_s(problem, [v.legs for v in p.vehicles])
+        return max(flown), sum(flown)
+
+    cost = _share_cost(problem, pps)
+    visits = Visits.of(problem, pps)
+    ranked: list[tuple[tuple[float, float], list[list[Stop]], FlightPlan]] = []
+
+    def consider(routes: Sequence[Sequence[Stop]]) -> None:
+        padded = [list(r) for r in routes] + [[] for _ in range(m - len(routes))]
+        plan = fly(padded)
+        ranked.append((rank(plan), padded, plan))
+
+    for candidate in candidate_tours(problem.xy_m, problem.disk_radius_m, np.zeros(2)):
+        tour = ftpsa_tour(problem, pps, lambda *_, tour=candidate: tour)
+        consider(balanced_split(tour, problem, m))
+        if m > 1:
+            consider(split_tour(tour, problem.fleet, m))
+    if m > 1 and problem.n <= VRP_MAX_N:
+        for share_of_radius in ROUTING_SHARES_OF_RADIUS:
+            model = routing_model(problem, visits, share_of_radius)
+            for shares in partitions(model, m):
+                consider([cost(share)[1] for share in shares])
+    if m > 1:
+        _, routes, plan = min(ranked, key=lambda c: c[0])
+        visited = [s.sensor for r in routes for s in r]
+        if len(set(visited)) == len(visited):  # no hover shared between copters
+            times = [v.predicted_time_s for v in plan.vehicles]
+            moved, _ = rebalance(problem, visits, routes, times, _retoured(problem, pps))
+            consider(moved)
+            if problem.n <= VRP_MAX_N:  # and each share toured afresh, as the routing's are
+                consider([cost([s.sensor for s in r if s.sensor is not None])[1] for r in moved])
+    _, routes, _ = min(ranked, key=lambda c: c[0])
+    consider(deepen_stops(problem, routes, DEEPEN_WORTH_S))
+    if problem.n <= FTPM_CHECK_MAX_N:
+        ftpm = plan_ftpm(problem)
+        note = "vrp: FTPM's plan was the shortest and is kept"
+        ftpm = replace(ftpm, algorithm="vrp", notes=(*ftpm.notes, note))
+        ranked.append((rank(ftpm), [], ftpm))
+    return min(ranked, key=lambda c: c[0])[2]
 
 
 ALGORITHMS: dict[str, Planner] = {
     "ftpm": plan_ftpm,
     "ftpsa": plan_ftpsa,
     "balanced": plan_balanced,
+    "vrp": plan_vrp,
 }
 
+DEFAULT_ALGORITHM = "vrp"
+"""What `ftpgcs plan` and `ftpgcs demo` use unless told otherwise."""
 
-def plan(problem: Problem, algorithm: str = "ftpm") -> FlightPlan:
+
+def plan(problem: Problem, algorithm: str = DEFAULT_ALGORITHM) -> FlightPlan:
     """Plan the fleet's flights with the named algorithm."""
     try:
         planner = ALGORITHMS[algorithm]
