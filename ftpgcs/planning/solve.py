@@ -95,6 +95,15 @@ def plan_balanced(problem: Problem) -> FlightPlan:
     return best
 
 
+LARGE_FIELD_MOVES_PER_COPTER = 3
+"""Above VRP_MAX_N sensors the moves off the longest route are capped at this many per
+copter: each costs two tours of a share, and the first moves win the most (measured at
+n = 1,000, m = 20: 40 moves -2.5 %, 80 moves -6.3 %, unbounded -6.5 %)."""
+
+REBALANCE_MAX_N = 2000
+"""Above this the moves are not tried at all: at n = 10,000 with m = 100, 114 moves took
+16 s (a tour of a 100-sensor share each) and won 1.2 %."""
+
 DEEPEN_WORTH_S = 3.0
 """A stop shorter than this costs more (braking, the hover, accelerating) than moving the
 visit deeper until the legs gather its data (flown.deepen_stops)."""
@@ -155,17 +164,24 @@ def _retoured(problem: Problem, pps: PpsSolution) -> Reroute:
 
 
 def plan_vrp(problem: Problem) -> FlightPlan:
-    """The default: the shortest of several fleet plans, every one flown in the evaluator.
+    """The default: the best of several fleet plans, each judged as flown (README: "The
+    default planner").
 
-    - FTPSA's visits on the shortest single tour (tour.py), split for the least longest
-      mission (balanced.py) and as FTPM splits it;
-    - for m > 1 and up to VRP_MAX_N sensors, every partition a min-max routing of the
-      sensors finds (vrp.py), each copter flying the shortest tour of its own share;
+    Candidates, every one certified (hovers sized by the evaluator):
+
+    - each good single tour (tour.candidate_tours) split for the least longest mission
+      (balanced.py) and as FTPM splits it;
+    - for m > 1 and up to VRP_MAX_N sensors, every partition of a min-max routing of the
+      sensors (vrp.partitions, two routing models), each copter on the shortest tour of
+      its own share;
+    - the best so far with visits moved off its longest route while that helps, judged
+      exactly (vrp.rebalance; capped above VRP_MAX_N, skipped above REBALANCE_MAX_N);
+    - the best so far with short stops turned into deeper visits (flown.deepen_stops);
     - FTPM itself, up to FTPM_CHECK_MAX_N sensors.
 
-    The best of these then has visits moved off its longest route while that helps, judged
-    exactly (vrp.rebalance). The plan with the shortest longest mission wins, ties going to
-    the least total flight time: never longer than FTPM's plan in the planning model.
+    They are ranked by their longest mission as ``problem.flight`` flies them (flown.py),
+    then by the total: never longer that way than FTPM's plan (or, on large fields, than
+    FTPM's split of the same tour).
     """
     pps = ppsa(problem, paper_grid(problem, BOUNDED_GRID_N))
     visit_bounds = pps_lower_bound(problem)
@@ -190,20 +206,28 @@ def plan_vrp(problem: Problem) -> FlightPlan:
 
     for candidate in candidate_tours(problem.xy_m, problem.disk_radius_m, np.zeros(2)):
         tour = ftpsa_tour(problem, pps, lambda *_, tour=candidate: tour)
-        consider(balanced_split(tour, problem, m))
+        splits = [balanced_split(tour, problem, m)]
         if m > 1:
-            consider(split_tour(tour, problem.fleet, m))
+            splits.append(split_tour(tour, problem.fleet, m))
+        if problem.n > VRP_MAX_N and len(splits) > 1:
+            # On large fields judging each as flown costs seconds: the split that is shorter
+            # as drawn goes on (as plan_balanced chooses).
+            drawn = [fly(routes).max_time_s for routes in splits]
+            splits = [splits[int(np.argmin(drawn))]]
+        for routes in splits:
+            consider(routes)
     if m > 1 and problem.n <= VRP_MAX_N:
         for share_of_radius in ROUTING_SHARES_OF_RADIUS:
             model = routing_model(problem, visits, share_of_radius)
             for shares in partitions(model, m):
                 consider([cost(share)[1] for share in shares])
-    if m > 1:
+    if m > 1 and problem.n <= REBALANCE_MAX_N:
         _, routes, plan = min(ranked, key=lambda c: c[0])
         visited = [s.sensor for r in routes for s in r]
         if len(set(visited)) == len(visited):  # no hover shared between copters
             times = [v.predicted_time_s for v in plan.vehicles]
-            moved, _ = rebalance(problem, visits, routes, times, _retoured(problem, pps))
+            moves = None if problem.n <= VRP_MAX_N else LARGE_FIELD_MOVES_PER_COPTER * m
+            moved, _ = rebalance(problem, visits, routes, times, _retoured(problem, pps), moves)
             consider(moved)
             if problem.n <= VRP_MAX_N:  # and each share toured afresh, as the routing's are
                 consider([cost([s.sensor for s in r if s.sensor is not None])[1] for r in moved])
