@@ -12,7 +12,7 @@ from ftpgcs.planning.balanced import balanced_split
 from ftpgcs.planning.bounds import lower_bound_s, paper_lower_bound_s
 from ftpgcs.planning.flown import deepen_stops, flown_times_s
 from ftpgcs.planning.ftpm import split_tour
-from ftpgcs.planning.ftpsa import ftpsa_tour
+from ftpgcs.planning.ftpsa import Tspn, ftpsa_tour
 from ftpgcs.planning.hovers import fit_hovers
 from ftpgcs.planning.plan import FlightPlan, VehiclePlan
 from ftpgcs.planning.pps import (
@@ -121,44 +121,43 @@ def _share(pps: PpsSolution, sensors: Sequence[int]) -> PpsSolution:
     )
 
 
+def _fly_share(
+    problem: Problem, pps: PpsSolution, sensors: Sequence[int], tspn: Tspn
+) -> tuple[float, list[Stop]]:
+    """One copter's route through some of the sensors, FTPSA-style (``tspn``'s tour of the
+    share, PPSA's visits on it), and its exact time with the hovers the evaluator sizes: its
+    copter alone on the field of its own sensors."""
+    if not sensors:
+        return 0.0, []
+    single = replace(problem.fleet, vehicles=1)
+    sub = replace(problem, fleet=single, sensors=tuple(problem.sensors[i] for i in sensors))
+    tour = ftpsa_tour(sub, _share(pps, sensors), tspn)
+    fitted = fit_hovers(sub, [legs_for(tour.stops, sub.fleet)], keep_unneeded=True)
+    route = [replace(stop, sensor=sensors[stop.sensor or 0]) for stop in tour.stops]
+    return fitted.result.vehicle_time_s[0], route
+
+
 def _share_cost(problem: Problem, pps: PpsSolution) -> ShareCost:
-    """One copter's route for a share of the sensors, FTPSA-style (the shortest tour of the
-    share, PPSA's visits on it), and its exact time with the hovers the evaluator sizes."""
-    single = replace(problem, fleet=replace(problem.fleet, vehicles=1))
+    """A share toured afresh by LKH (tour.lkh_tspn), remembered: the search asks again."""
     known: dict[frozenset[int], tuple[float, list[Stop]]] = {}
 
     def cost(sensors: Sequence[int]) -> tuple[float, list[Stop]]:
-        if not sensors:
-            return 0.0, []
         key = frozenset(sensors)
-        if key not in known:  # the search asks for the same share more than once
-            known[key] = tour_of(sensors)
+        if key not in known:
+            known[key] = _fly_share(problem, pps, sensors, lkh_tspn)
         return known[key]
-
-    def tour_of(sensors: Sequence[int]) -> tuple[float, list[Stop]]:
-        sub = replace(single, sensors=tuple(problem.sensors[i] for i in sensors))
-        tour = ftpsa_tour(sub, _share(pps, sensors), lkh_tspn)
-        fitted = fit_hovers(sub, [legs_for(tour.stops, sub.fleet)], keep_unneeded=True)
-        route = [replace(stop, sensor=sensors[stop.sensor or 0]) for stop in tour.stops]
-        return fitted.result.vehicle_time_s[0], route
 
     return cost
 
 
 def _retoured(problem: Problem, pps: PpsSolution) -> Reroute:
-    """A route toured again from its order as edited (tour.retoured), PPSA's visits on it."""
-    single = replace(problem, fleet=replace(problem.fleet, vehicles=1))
+    """A route toured again from its order as edited (tour.retoured)."""
 
     def flown(stops: Sequence[Stop]) -> tuple[float, list[Stop]]:
-        sensors = [s.sensor for s in stops if s.sensor is not None]
-        if not sensors:
-            return 0.0, []
-        sub = replace(single, sensors=tuple(problem.sensors[i] for i in sensors))
-        points = np.array([(s.east_m, s.north_m) for s in stops if s.sensor is not None])
-        tour = ftpsa_tour(sub, _share(pps, sensors), retoured(points))
-        fitted = fit_hovers(sub, [legs_for(tour.stops, sub.fleet)], keep_unneeded=True)
-        route = [replace(stop, sensor=sensors[stop.sensor or 0]) for stop in tour.stops]
-        return fitted.result.vehicle_time_s[0], route
+        visits = [s for s in stops if s.sensor is not None]
+        points = np.array([(s.east_m, s.north_m) for s in visits]).reshape(-1, 2)
+        sensors = [s.sensor for s in visits if s.sensor is not None]
+        return _fly_share(problem, pps, sensors, retoured(points))
 
     return flown
 
