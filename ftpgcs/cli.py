@@ -108,7 +108,10 @@ def _upload(
 ) -> int:
     from ftpgcs.console import ProgressBoard
     from ftpgcs.link.fleet import FleetLinks, fleet_targets, parse_sysids, upload_fleet
+    from ftpgcs.validation import validate_mission
 
+    for mission in missions:  # before any link is opened
+        validate_mission(mission, f"vehicle {mission.vehicle}'s mission")
     targets = fleet_targets(args.upload, len(missions), parse_sysids(args.sysids))
     board = ProgressBoard([t.vehicle for t in targets])
     if args.backend == "mavsdk":

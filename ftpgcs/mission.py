@@ -105,7 +105,7 @@ def mission_from_items(
     horizontal = vertical = None
     for item in flight_items:
         if item.command == MavCmd.DO_CHANGE_SPEED and item.param2 > 0:
-            if int(item.param1) in (SpeedType.AIRSPEED, SpeedType.GROUND_SPEED):
+            if item.param1 in (SpeedType.AIRSPEED, SpeedType.GROUND_SPEED):  # may be nan
                 horizontal = horizontal or float(item.param2)
             else:
                 vertical = vertical or float(item.param2)

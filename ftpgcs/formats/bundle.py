@@ -14,6 +14,7 @@ from ftpgcs.formats.waypoints import waypoints_text
 from ftpgcs.mission import FleetMissions
 from ftpgcs.planning.plan import FlightPlan
 from ftpgcs.scenario import Scenario, scenario_toml
+from ftpgcs.validation import validate_mission
 
 
 def write_outputs(
@@ -25,6 +26,8 @@ def write_outputs(
     Every file is rendered before the first is written, and each is written atomically, so
     a failure leaves either the previous outputs or complete new ones, never half a file.
     """
+    for mission in missions.missions:  # ours are checked as a user's file would be
+        validate_mission(mission, f"vehicle-{mission.vehicle} mission")
     texts: dict[str, str] = {
         "scenario.toml": scenario_toml(scenario),
         "plan.json": plan_json_text(plan, scenario.problem, scenario.name, missions),

@@ -8,13 +8,18 @@ from ftpgcs.errors import InputError
 from ftpgcs.formats.qgcplan import read_qgc_plan
 from ftpgcs.formats.waypoints import read_waypoints
 from ftpgcs.mission import Firmware, Mission
+from ftpgcs.validation import validate_mission
 
 
 def read_mission_file(path: Path, vehicle: int, firmware: Firmware | None = None) -> Mission:
     """``.plan`` files say their firmware themselves unless ``firmware`` is given; a
-    ``.waypoints`` file cannot, so it is read as ArduPilot's unless told otherwise."""
+    ``.waypoints`` file cannot, so it is read as ArduPilot's unless told otherwise. The
+    mission is validated (validation.py): a file unsafe to fly is an InputError."""
     if path.suffix == ".plan":
-        return read_qgc_plan(path, vehicle, firmware)
-    if path.suffix == ".waypoints":
-        return read_waypoints(path, firmware or Firmware.ARDUPILOT, vehicle)
-    raise InputError(f"{path}: expected a .waypoints or .plan file")
+        mission = read_qgc_plan(path, vehicle, firmware)
+    elif path.suffix == ".waypoints":
+        mission = read_waypoints(path, firmware or Firmware.ARDUPILOT, vehicle)
+    else:
+        raise InputError(f"{path}: expected a .waypoints or .plan file")
+    validate_mission(mission, str(path))
+    return mission

@@ -139,6 +139,10 @@ def read_qgc_plan(path: Path, vehicle: int = 1, firmware: Firmware | None = None
             )
     except InputError:
         raise
-    except (KeyError, TypeError, ValueError, AttributeError) as error:
-        raise InputError(f"{path}: malformed plan: {error!r}") from None
+    except KeyError as error:
+        raise InputError(
+            f"{path}: malformed plan: no {error.args[0]!r} where one is needed"
+        ) from None
+    except (TypeError, ValueError, AttributeError) as error:
+        raise InputError(f"{path}: malformed plan: {error}") from None
     return mission_from_items(vehicle, firmware, home, items, home_alt_amsl_m=alt)

@@ -1,0 +1,113 @@
+"""Every mission checked before it is written or sent: ours and a user's alike.
+
+A file that parses can still be unsafe to fly: an altitude of NaN, a hover of -30 s, a
+waypoint at lat = lon = 0 (which autopilots read as "here"), a speed no copter holds, a
+mission that never lands. ``validate_mission`` names the first such item and field in
+words (an InputError: exit status 2) before a byte goes out.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ftpgcs.autopilots import autopilot
+from ftpgcs.errors import InputError
+from ftpgcs.items import POSITIONAL, MavCmd, MavFrame, MissionItem, SpeedType
+from ftpgcs.mission import Mission
+
+NAV_FRAMES = frozenset(
+    {
+        MavFrame.GLOBAL,
+        MavFrame.GLOBAL_RELATIVE_ALT,
+        MavFrame.GLOBAL_INT,
+        MavFrame.GLOBAL_RELATIVE_ALT_INT,
+    }
+)
+"""Frames a positional item may use: both firmwares take these (no terrain frames)."""
+
+MAX_SPEED_M_S = 20.0
+"""Top of ArduCopter's WPNAV_SPEED range (2,000 cm/s) and of PX4's MPC_XY_CRUISE."""
+
+LANDING_AT_BASE_M = 10.0
+"""How far from home a mission may land and still count as landing at the base."""
+
+_NAMES = {
+    MavCmd.NAV_WAYPOINT: "NAV_WAYPOINT",
+    MavCmd.NAV_LOITER_TIME: "NAV_LOITER_TIME",
+    MavCmd.NAV_RETURN_TO_LAUNCH: "NAV_RETURN_TO_LAUNCH",
+    MavCmd.NAV_LAND: "NAV_LAND",
+    MavCmd.NAV_TAKEOFF: "NAV_TAKEOFF",
+    MavCmd.DO_CHANGE_SPEED: "DO_CHANGE_SPEED",
+}
+
+
+def validate_mission(mission: Mission, source: str) -> None:
+    """Raise InputError naming ``source``, the item and the field of the first unsafe item."""
+    pilot = autopilot(mission.firmware)
+    home = (mission.home_lat_deg, mission.home_lon_deg, mission.home_alt_amsl_m)
+    if not all(math.isfinite(v) for v in home) or not (
+        -90.0 <= home[0] <= 90.0 and -180.0 <= home[1] <= 180.0
+    ):
+        raise InputError(f"{source}: home {home} is not a position; nothing was sent")
+    items = mission.flight_items
+    if not items:
+        return  # a copter that stays on the ground: nothing to fly is safe
+    for number, item in enumerate(items, start=1):
+        problem = _item_problem(item, pilot.max_hover_s)
+        if problem:
+            name = _NAMES.get(MavCmd(item.command), "") if item.command in _NAMES else ""
+            what = f"item {number} ({name})" if name else f"item {number}"
+            raise InputError(f"{source}: {what}: {problem}; nothing was sent")
+    last = items[-1]
+    if last.command == MavCmd.NAV_RETURN_TO_LAUNCH:
+        return
+    if last.command != MavCmd.NAV_LAND:
+        raise InputError(
+            f"{source}: the mission does not end landed at the base: its last item is "
+            f"command {last.command}, not NAV_LAND or NAV_RETURN_TO_LAUNCH; nothing was sent"
+        )
+    off_m = _distance_m(last.lat_deg, last.lon_deg, mission.home_lat_deg, mission.home_lon_deg)
+    if off_m > LANDING_AT_BASE_M:
+        raise InputError(
+            f"{source}: the mission lands {off_m:,.0f} m from the base (more than "
+            f"{LANDING_AT_BASE_M:g} m); nothing was sent"
+        )
+
+
+def _item_problem(item: MissionItem, max_hover_s: float) -> str | None:
+    if item.command not in _NAMES:
+        return f"command {item.command} is not one ftpgcs writes or checks"
+    command = MavCmd(item.command)
+    if command in POSITIONAL:
+        if item.frame not in NAV_FRAMES:
+            return f"frame {item.frame} is not a global frame both firmwares accept"
+        if not math.isfinite(item.z):
+            return f"altitude (z) is {item.z}, not a number"
+        if item.frame not in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT) and item.z < 0:
+            return f"altitude (z) is {item.z:g} m below home"
+        lat, lon = item.lat_deg, item.lon_deg
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            return f"position ({lat:g}, {lon:g}) is not a latitude and longitude"
+        if lat == 0.0 and lon == 0.0:
+            return "position is lat = lon = 0, which autopilots read as 'where I am now'"
+    if command == MavCmd.NAV_LOITER_TIME:
+        if not math.isfinite(item.param1) or item.param1 < 0:
+            return f"hover time (param1) is {item.param1:g} s; it must be a number >= 0"
+        if item.param1 > max_hover_s:
+            most = f"{max_hover_s:g}"
+            return f"hover time (param1) is {item.param1:g} s, more than the firmware's {most} s"
+    if command == MavCmd.DO_CHANGE_SPEED:
+        if item.param1 not in tuple(SpeedType):
+            return f"speed type (param1) is {item.param1:g}; it must be 0, 1, 2 or 3"
+        speed = item.param2
+        if not math.isfinite(speed) or not 0 < speed <= MAX_SPEED_M_S:
+            return f"speed (param2) is {speed:g} m/s; it must be in (0, {MAX_SPEED_M_S:g}]"
+    return None
+
+
+def _distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    """Near enough for "is it at the base": an equirectangular distance on a 6371 km sphere."""
+    mean = math.radians(0.5 * (lat1 + lat2))
+    dx = math.radians(lon2 - lon1) * math.cos(mean)
+    dy = math.radians(lat2 - lat1)
+    return 6_371_000.0 * math.hypot(dx, dy)
