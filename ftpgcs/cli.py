@@ -9,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ftpgcs.errors import FtpgcsError, InputError
+from ftpgcs.limits import check_limits, replanner
 from ftpgcs.mission import Firmware, MavCmd, Mission
 from ftpgcs.planning.evaluate import Evaluation
 from ftpgcs.planning.flight_time import with_overrides
@@ -72,6 +73,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     with StageBar(sys.stderr) as bar, reporting(bar.update):
         result = plan(planning_problem(scenario, firmware), args.algorithm)
     missions = scenario_missions(scenario, result, firmware)
+    check_limits(scenario, missions, replanner(scenario, firmware, args.algorithm))
     written = write_outputs(out, scenario, result, missions)
     print(_plan_table(result, scenario.problem, scenario.name))
     times = ", ".join(f"{t:.1f}" for t in missions.mission_time_s)

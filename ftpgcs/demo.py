@@ -15,6 +15,7 @@ from pathlib import Path
 from ftpgcs.console import ProgressBoard
 from ftpgcs.errors import FtpgcsError, InputError
 from ftpgcs.formats.bundle import write_outputs
+from ftpgcs.limits import check_limits, replanner
 from ftpgcs.link.fleet import HEARTBEAT_WAIT_S, FleetLinks, fleet_targets, upload_fleet
 from ftpgcs.mission import Firmware, planning_problem, scenario_missions
 from ftpgcs.planning.solve import plan
@@ -74,6 +75,7 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"1. planning {scenario.name}: {problem.n} sensors, {m} copters ({firmware})")
     flight_plan = plan(planning_problem(scenario, firmware), args.algorithm)
     missions = scenario_missions(scenario, flight_plan, firmware)
+    check_limits(scenario, missions, replanner(scenario, firmware, args.algorithm))
     plan_dir = out / "plan"
     written = write_outputs(plan_dir, scenario, flight_plan, missions)
     print(

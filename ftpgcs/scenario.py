@@ -21,7 +21,8 @@ from ftpgcs.geodesy import LocalFrame, check_origin
 from ftpgcs.planning.flight_time import OVERRIDABLE, AutopilotParams, with_overrides
 from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
 
-_TOP_KEYS = ("name", "base", "radio", "fleet", "autopilot", "sensors", "sensors_file")
+_TOP_KEYS = ("name", "base", "radio", "fleet", "autopilot", "limits", "sensors", "sensors_file")
+_LIMIT_KEYS = ("max_flight_time_s", "max_distance_m", "max_alt_m", "fence_polygon")
 _BASE_KEYS = ("lat", "lon", "alt_amsl_m")
 _RADIO_KEYS = ("range_m", "bandwidth", "ref_snr_db", "path_loss_exponent")
 _FLEET_KEYS = (
@@ -54,6 +55,27 @@ class Base:
 
 
 @dataclass(frozen=True)
+class Limits:
+    """Optional [limits]: what no mission may exceed (checked before anything is written or
+    uploaded, see ftpgcs/limits.py). None: no limit."""
+
+    max_flight_time_s: float | None = None
+    """Per vehicle, against its expected flight time (battery endurance)."""
+    max_distance_m: float | None = None
+    """From the base, for every point a mission flies to."""
+    max_alt_m: float | None = None
+    """Above the base, for every point a mission flies to."""
+    fence_polygon: tuple[tuple[float, float], ...] = ()
+    """(lat, lon) corners of the area every mission must stay inside; () for none."""
+
+    @property
+    def any(self) -> bool:
+        return bool(self.fence_polygon) or any(
+            v is not None for v in (self.max_flight_time_s, self.max_distance_m, self.max_alt_m)
+        )
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A named planning problem together with the base station that anchors it on the Earth."""
 
@@ -64,6 +86,7 @@ class Scenario:
     autopilot: Mapping[str, float] = field(default_factory=dict)
     """Optional [autopilot] overrides of the firmware's default parameters (accelerations,
     take-off and landing speeds) for the expected flight time; see planning/flight_time.py."""
+    limits: Limits = field(default_factory=Limits)
 
 
 MAX_FIELD_RADIUS_M = 100_000.0
@@ -130,7 +153,51 @@ def _load(path: Path) -> Scenario:
     autopilot = _autopilot(doc)
     if "position_error_m" in autopilot:
         problem.with_position_error(autopilot["position_error_m"])  # at most r/2, by name
-    return Scenario(name, base, problem, frame, autopilot)
+    return Scenario(name, base, problem, frame, autopilot, _limits(doc, base))
+
+
+def _limits(doc: Mapping[str, object], base: Base) -> Limits:
+    if "limits" not in doc:
+        return Limits()
+    table = _table(doc, "limits")
+    _check_keys(table, _LIMIT_KEYS, "limits.")
+    values: dict[str, float] = {}
+    for key in _LIMIT_KEYS[:3]:
+        if key in table:
+            values[key] = _number(table[key], f"limits.{key}")
+            if values[key] <= 0:
+                raise ScenarioError(f"must be > 0, got {values[key]:g}", field=f"limits.{key}")
+    fence: tuple[tuple[float, float], ...] = ()
+    if "fence_polygon" in table:
+        fence = _fence(table["fence_polygon"], base)
+    return Limits(
+        values.get("max_flight_time_s"),
+        values.get("max_distance_m"),
+        values.get("max_alt_m"),
+        fence,
+    )
+
+
+def _fence(value: object, base: Base) -> tuple[tuple[float, float], ...]:
+    from shapely.geometry import Point, Polygon
+
+    where = "limits.fence_polygon"
+    if not isinstance(value, list) or len(value) < 3:
+        raise ScenarioError("must be a list of at least 3 [lat, lon] corners", field=where)
+    corners = []
+    for k, corner in enumerate(value, start=1):
+        if not isinstance(corner, list) or len(corner) != 2:
+            raise ScenarioError(f"corner {k} must be [lat, lon], got {_repr(corner)}", field=where)
+        lat, lon = (_number(v, f"{where}[{k}]") for v in corner)
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise ScenarioError(f"corner {k} ({lat:g}, {lon:g}) is not a position", field=where)
+        corners.append((lat, lon))
+    polygon = Polygon([(lon, lat) for lat, lon in corners])
+    if not polygon.is_valid:
+        raise ScenarioError("the polygon crosses itself", field=where)
+    if not polygon.contains(Point(base.lon_deg, base.lat_deg)):
+        raise ScenarioError("the base is outside the fence", field=where)
+    return tuple(corners)
 
 
 # Any valid parameters: the overrides are checked by putting them in place.
@@ -518,6 +585,16 @@ def scenario_toml(scenario: Scenario) -> str:
     if scenario.autopilot:
         lines += ["", "[autopilot]"]
         lines += [f"{key} = {float(value)!r}" for key, value in scenario.autopilot.items()]
+    limits = scenario.limits
+    if limits.any:
+        lines += ["", "[limits]"]
+        for key in _LIMIT_KEYS[:3]:
+            value = getattr(limits, key)
+            if value is not None:
+                lines.append(f"{key} = {float(value)!r}")
+        if limits.fence_polygon:
+            corners = ", ".join(f"[{lat!r}, {lon!r}]" for lat, lon in limits.fence_polygon)
+            lines.append(f"fence_polygon = [{corners}]")
     for s in p.sensors:
         lines += [
             "",
