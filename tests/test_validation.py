@@ -134,3 +134,51 @@ def test_fuzzed_waypoints_give_a_mission_that_validates_or_one_clear_error(
         read_mission_file(path, 1)
     except InputError as error:
         assert str(path) in str(error)  # one line naming the file; no traceback
+
+
+_JSON_VALUES = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(2**40), 2**40),
+    st.floats(allow_nan=False, allow_infinity=False),
+    st.text(max_size=5),
+    st.lists(st.integers(-3, 3), max_size=8),
+    st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
+)
+
+
+def _paths(doc: object, at: tuple[object, ...] = ()) -> list[tuple[object, ...]]:
+    """Every place in a JSON document where a value could be replaced."""
+    out = [at]
+    if isinstance(doc, dict):
+        for key, value in doc.items():
+            out += _paths(value, (*at, key))
+    elif isinstance(doc, list):
+        for k, value in enumerate(doc):
+            out += _paths(value, (*at, k))
+    return out
+
+
+@settings(max_examples=300, deadline=None)
+@given(where=st.integers(0, 10_000), value=_JSON_VALUES, drop=st.booleans())
+def test_fuzzed_plan_files_give_a_mission_that_validates_or_one_clear_error(
+    good: Path, tmp_path_factory: pytest.TempPathFactory, where: int, value: object, drop: bool
+) -> None:
+    import json
+
+    doc = json.loads(good.with_suffix(".plan").read_text())
+    places = _paths(doc)[1:]
+    at = places[where % len(places)]
+    parent = doc
+    for key in at[:-1]:
+        parent = parent[key]  # type: ignore[index]
+    if drop and isinstance(parent, dict):
+        del parent[at[-1]]
+    else:
+        parent[at[-1]] = value  # type: ignore[index]
+    path = tmp_path_factory.mktemp("fuzz") / "f.plan"
+    path.write_text(json.dumps(doc))
+    try:
+        read_mission_file(path, 1)
+    except InputError as error:
+        assert str(path) in str(error) and "Error(" not in str(error)  # no Python repr
