@@ -28,17 +28,10 @@ NAV_FRAMES = frozenset(
 MAX_SPEED_M_S = 20.0
 """Top of ArduCopter's WPNAV_SPEED range (2,000 cm/s) and of PX4's MPC_XY_CRUISE."""
 
+_COMMANDS = frozenset(MavCmd)  # the commands ftpgcs writes, and so can check
+
 LANDING_AT_BASE_M = 10.0
 """How far from home a mission may land and still count as landing at the base."""
-
-_NAMES = {
-    MavCmd.NAV_WAYPOINT: "NAV_WAYPOINT",
-    MavCmd.NAV_LOITER_TIME: "NAV_LOITER_TIME",
-    MavCmd.NAV_RETURN_TO_LAUNCH: "NAV_RETURN_TO_LAUNCH",
-    MavCmd.NAV_LAND: "NAV_LAND",
-    MavCmd.NAV_TAKEOFF: "NAV_TAKEOFF",
-    MavCmd.DO_CHANGE_SPEED: "DO_CHANGE_SPEED",
-}
 
 
 def validate_mission(mission: Mission, source: str) -> None:
@@ -55,8 +48,8 @@ def validate_mission(mission: Mission, source: str) -> None:
     for number, item in enumerate(items, start=1):
         problem = _item_problem(item, pilot.max_hover_s)
         if problem:
-            name = _NAMES.get(MavCmd(item.command), "") if item.command in _NAMES else ""
-            what = f"item {number} ({name})" if name else f"item {number}"
+            known = item.command in _COMMANDS
+            what = f"item {number} ({MavCmd(item.command).name})" if known else f"item {number}"
             raise InputError(f"{source}: {what}: {problem}; nothing was sent")
     last = items[-1]
     if last.command == MavCmd.NAV_RETURN_TO_LAUNCH:
@@ -75,7 +68,7 @@ def validate_mission(mission: Mission, source: str) -> None:
 
 
 def _item_problem(item: MissionItem, max_hover_s: float) -> str | None:
-    if item.command not in _NAMES:
+    if item.command not in _COMMANDS:
         return f"command {item.command} is not one ftpgcs writes or checks"
     command = MavCmd(item.command)
     if command in POSITIONAL:

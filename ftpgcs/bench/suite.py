@@ -56,17 +56,7 @@ class SuiteFamily:
             raise InputError(f"{self.name}: instances must be >= 1, got {self.instances}")
 
 
-HOVER_HEAVY = PointSetting(
-    sensors=20,
-    range_m=100.0,
-    cruise_alt_m=60.0,
-    min_alt_m=10.0,
-    bandwidth=0.05,
-    horizontal_speed_m_s=10.0,
-    vertical_speed_m_s=2.0,
-    data_range=(20.0, 40.0),
-    vehicles=(1,),
-)
+HOVER_HEAVY = replace(FIG7.fixed, bandwidth=0.05, data_range=(20.0, 40.0))
 """Issue 9's hover-heavy setting: hovers, not flight, make up most of every mission."""
 
 # Fig. 8-10 contribute one point each (the middle of the paper's series and x axes), at the
