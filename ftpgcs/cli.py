@@ -15,6 +15,7 @@ from ftpgcs.planning.evaluate import Evaluation
 from ftpgcs.planning.flight_time import with_overrides
 from ftpgcs.planning.plan import FlightPlan, LegKind
 from ftpgcs.planning.problem import Problem
+from ftpgcs.telemetry.state import LOST_AFTER_S
 
 
 def _plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
@@ -96,6 +97,13 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         return 0
     if args.watch and not args.start:
         raise InputError("--watch follows the flight: give --start too (or use ftpgcs monitor)")
+    if args.replan and not args.watch:
+        raise InputError("--replan acts on what --watch sees: give --start --watch too")
+    if args.watch:  # the logs' directory, before anything is uploaded or armed
+        from ftpgcs.telemetry.listener import check_log_dir, log_bytes_needed
+
+        needed = log_bytes_needed(len(missions.missions), max(missions.expected_time_s, default=0))
+        check_log_dir(Path(args.log) if args.log else out, needed)
     return _upload(
         args, list(missions.missions), firmware, scenario.problem.fleet.cruise_alt_m, plan_dir=out
     )
@@ -110,15 +118,24 @@ def _upload(
 ) -> int:
     from ftpgcs.console import ProgressBoard
     from ftpgcs.link.fleet import FleetLinks, fleet_targets, parse_sysids, upload_fleet
+    from ftpgcs.link.signing import explain_outcomes, signing_key_option
     from ftpgcs.validation import validate_mission
 
     for mission in missions:  # before any link is opened
         validate_mission(mission, f"vehicle {mission.vehicle}'s mission")
     targets = fleet_targets(args.upload, len(missions), parse_sysids(args.sysids))
+    signing = signing_key_option(args.signing_key)
     board = ProgressBoard([t.vehicle for t in targets])
+    if args.backend == "mavsdk" and signing is not None:
+        raise InputError("--signing-key needs the pymavlink backend (MAVSDK's does not sign)")
     if args.backend == "mavsdk":
         if args.start or getattr(args, "watch", False):
             raise InputError("--start and --watch need the pymavlink backend")
+        if any(m.fence for m in missions):
+            raise InputError(
+                "the missions carry a fence (the scenario's [limits]), which the pymavlink "
+                "backend uploads and verifies: drop --backend mavsdk"
+            )
         from ftpgcs.link.mavsdk_backend import MavsdkBackend
 
         backend = MavsdkBackend(targets, firmware)
@@ -129,14 +146,15 @@ def _upload(
         finally:
             backend.close()
     else:
-        with FleetLinks(targets) as links:
+        with FleetLinks(targets, signing=signing) as links:
             monitor = None
             if getattr(args, "watch", False) and plan_dir is not None:
                 from ftpgcs.telemetry.listener import default_timeout_s, open_monitor
 
                 # Listening before the start, so that the take-off is in the logs.
                 log_dir = Path(args.log) if args.log else None
-                monitor = open_monitor(plan_dir, targets, links, log_dir)
+                lost_after_s = args.lost_after if getattr(args, "replan", False) else None
+                monitor = open_monitor(plan_dir, targets, links, log_dir, lost_after_s=lost_after_s)
             outcomes = upload_fleet(
                 targets,
                 missions,
@@ -147,6 +165,11 @@ def _upload(
                 progress=board.update,
                 heartbeat_wait_s=args.connect_timeout,
             )
+            outcomes, signing_lines = explain_outcomes(outcomes, links)
+            for warn, line in signing_lines:
+                print(
+                    f"ftpgcs: warning: {line}" if warn else line, file=sys.stderr if warn else None
+                )
             if monitor is not None:
                 if all(o.ok for o in outcomes):
                     timeout_s = args.timeout or default_timeout_s(monitor.plan)
@@ -163,10 +186,18 @@ def _upload(
             assert t is not None
             note = "" if t.acknowledged else " (final ACK lost; verified by download)"
             started = ", started" if outcome.started else ""
+            fenced = outcome.fence.transfer if outcome.fence else None
+            fence = f", fence of {fenced.items} items verified" if fenced else ""
             print(
                 f"vehicle {outcome.vehicle} (sysid {outcome.sysid}): {t.items} items uploaded "
-                f"and verified in {t.seconds:.1f} s{note}{started}"
+                f"and verified in {t.seconds:.1f} s{fence}{note}{started}"
             )
+            if outcome.fence and outcome.fence.warning:
+                print(
+                    f"ftpgcs: warning: vehicle {outcome.vehicle}: {outcome.fence.warning}; "
+                    "its mission was checked against the fence before upload",
+                    file=sys.stderr,
+                )
         else:
             failed += 1
             print(
@@ -256,6 +287,34 @@ def _why_short(
     )
 
 
+def _cmd_setup_signing(args: argparse.Namespace) -> int:
+    from ftpgcs.link.connection import Connection, LinkUrl
+    from ftpgcs.link.signing import install_key, load_signing_key, wait_for_vehicle
+
+    key = load_signing_key(args.signing_key)
+    url = LinkUrl.parse(args.to)
+    if args.sysid is not None and not 1 <= args.sysid <= 255:
+        raise InputError(f"--sysid {args.sysid}: must be in 1..255")
+    # Unsigned messages are heard until the key is confirmed: the vehicle may not have it yet.
+    with Connection(url, signing=key, accept_unsigned=True) as connection:
+        sysid = wait_for_vehicle(connection, args.sysid, args.connect_timeout)
+        result = install_key(connection, sysid, key)
+    print(
+        f"vehicle sysid {sysid} on {url}: signing key {key.fingerprint} installed and in use "
+        f"(a signed request answered with messages signed by it, {result.confirmed_after_s:.1f} s "
+        "after SETUP_SIGNING)"
+    )
+    if result.unsigned_refused:
+        print(f"{url} now ignores unsigned messages")
+    elif result.unsigned_refused is False:
+        print(
+            f"ftpgcs: warning: {url} still accepts unsigned messages (ArduPilot does on SERIAL0, "
+            "its USB port): signing is enforced on its other ports",
+            file=sys.stderr,
+        )
+    return 0
+
+
 def _cmd_monitor(args: argparse.Namespace) -> int:
     from ftpgcs.telemetry.listener import run_monitor
 
@@ -326,6 +385,36 @@ def _link_options(
         default=10.0,
         metavar="S",
         help="how long to wait for each vehicle's HEARTBEAT (default 10 s)",
+    )
+    _signing_option(parser)
+
+
+def _lost_after_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--lost-after",
+        type=float,
+        default=LOST_AFTER_S,
+        metavar="S",
+        help=f"with re-planning: a copter silent this long is out (default {LOST_AFTER_S:g} s)",
+    )
+
+
+def _replan_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--replan",
+        action="store_true",
+        help="with --watch: when a copter drops out (silent, landed away, RTL or LAND on its "
+        "own), re-plan its sensors onto the others and upload their new missions in flight",
+    )
+    _lost_after_option(parser)
+
+
+def _signing_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="sign every message with the MAVLink 2 key in FILE (64 hex digits, mode 600) "
+        "and ignore messages not signed with it",
     )
 
 
@@ -399,6 +488,24 @@ def _cmd_bench_sitl(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_link(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import link
+
+    rows, csv_path = link.run(
+        Path(args.scenario) if args.scenario else None,
+        Path(args.out),
+        vehicles=args.vehicles,
+        rates=link.parse_rates(args.rates),
+        repeats=args.repeats,
+        progress=lambda line: print(line, file=sys.stderr, flush=True),
+    )
+    print(link.format_table(link.summarise(rows)))
+    print(f"wrote {csv_path}")
+    for why in link.failures(rows):
+        print(f"FAIL: {why}")
+    return 1 if link.failures(rows) else 0
+
+
 def _cmd_bench_scale(args: argparse.Namespace) -> int:
     from ftpgcs.bench import scale
     from ftpgcs.planning.solve import ALGORITHMS
@@ -456,6 +563,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         help="with --watch: give up after S seconds (default: 2 x longest mission + 300)",
     )
+    _replan_options(p)
     p.set_defaults(func=_cmd_plan)
 
     mon = sub.add_parser("monitor", help="watch the fleet fly its missions; log telemetry")
@@ -469,7 +577,29 @@ def build_parser() -> argparse.ArgumentParser:
     mon.add_argument("--sysids", help="system ids of the vehicles in order, e.g. 1,2,3")
     mon.add_argument("--log", help="log directory (default: PLAN/flight-YYYYMMDD-HHMMSS)")
     mon.add_argument("--timeout", type=float, help="seconds (default: 2 x longest + 300)")
+    _signing_option(mon)
+    _replan_options(mon)
     mon.set_defaults(func=_cmd_monitor)
+
+    ss = sub.add_parser(
+        "setup-signing",
+        help="install a MAVLink 2 signing key on a vehicle (SETUP_SIGNING) and confirm it",
+    )
+    ss.add_argument("--to", required=True, metavar="URL", help="link URL of the vehicle")
+    ss.add_argument(
+        "--signing-key", required=True, metavar="FILE", help="the key: 64 hex digits, mode 600"
+    )
+    ss.add_argument(
+        "--sysid", type=int, help="the vehicle's system id (default: the one heard on the link)"
+    )
+    ss.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="how long to wait for the vehicle's HEARTBEAT (default 10 s)",
+    )
+    ss.set_defaults(func=_cmd_setup_signing)
 
     demo = sub.add_parser(
         "demo",
@@ -499,6 +629,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--algorithm", default=DEFAULT_ALGORITHM, choices=sorted(ALGORITHMS))
     demo.add_argument("--timeout", type=float, help="give up after S seconds of flight")
+    demo.add_argument(
+        "--no-replan",
+        dest="replan",
+        action="store_false",
+        help="do not re-plan when a copter drops out (the demo re-plans by default)",
+    )
+    demo.add_argument(
+        "--lose-vehicle",
+        type=int,
+        metavar="K",
+        help="with --after: simulated copter K goes silent for good, to show the re-plan",
+    )
+    demo.add_argument(
+        "--after",
+        type=float,
+        metavar="S",
+        help="seconds into copter K's flight, on its clock, when it is lost",
+    )
+    _lost_after_option(demo)
     demo.set_defaults(func=_cmd_demo)
 
     from ftpgcs.sim.fleet import add_sim_arguments
@@ -626,6 +775,15 @@ def build_parser() -> argparse.ArgumentParser:
     bsc.add_argument("--seed", type=int, default=2024)
     bsc.add_argument("--out", help="also write scale.csv here")
     bsc.set_defaults(func=_cmd_bench_scale)
+    bl = bsub.add_parser(
+        "link", help="uploads through lossy, duplicating, reordering links (issue 10's targets)"
+    )
+    bl.add_argument("--rates", default="0,10,20,30,40", help="loss per cent, both ways")
+    bl.add_argument("--repeats", type=int, default=3, help="seeds per rate (default 3)")
+    bl.add_argument("--vehicles", type=int, default=3, help="copters of the plan (default 3)")
+    bl.add_argument("--scenario", help="the field to plan (default: the bundled Fig. 7 field)")
+    bl.add_argument("--out", default="bench-out/link", help="where link.csv goes")
+    bl.set_defaults(func=_cmd_bench_link)
     return parser
 
 

@@ -44,7 +44,12 @@ def bundled_example() -> Path:
 def run_demo(args: argparse.Namespace) -> int:
     from ftpgcs.sim.fleet import SimFleet
     from ftpgcs.sim.sitl import SitlFleet
-    from ftpgcs.telemetry.listener import default_timeout_s, open_monitor
+    from ftpgcs.telemetry.listener import (
+        check_log_dir,
+        default_timeout_s,
+        log_bytes_needed,
+        open_monitor,
+    )
     from ftpgcs.telemetry.report import format_report, write_report
 
     autopilot = getattr(args, "autopilot", None) or "sim"
@@ -61,6 +66,10 @@ def run_demo(args: argparse.Namespace) -> int:
         firmware = Firmware(autopilot)
         default_speedup = SITL_SPEEDUP
     speedup = default_speedup if args.speedup is None else float(args.speedup)
+    lose: int | None = getattr(args, "lose_vehicle", None)
+    after_s: float | None = getattr(args, "after", None)
+    if (lose is None) != (after_s is None):
+        raise InputError("--lose-vehicle K and --after S go together")
     scenario_path = Path(args.scenario) if args.scenario else bundled_example()
     scenario = load_scenario(scenario_path)
     out = Path(args.out) if args.out else Path(f"ftpgcs-demo-{time.strftime('%Y%m%d-%H%M%S')}")
@@ -68,6 +77,13 @@ def run_demo(args: argparse.Namespace) -> int:
         raise InputError(f"--out {out}: exists and is not empty")
     problem = scenario.problem
     m = problem.fleet.vehicles
+    if lose is not None:
+        if autopilot != "sim":
+            raise InputError("--lose-vehicle: only our simulated copters can be lost on cue")
+        if not 1 <= lose <= m:
+            raise InputError(f"--lose-vehicle {lose}: the fleet has vehicles 1 to {m}")
+        if after_s is None or not after_s >= 0:
+            raise InputError(f"--after {after_s:g}: must be >= 0 seconds")
     home = (scenario.base.lat_deg, scenario.base.lon_deg, scenario.base.alt_amsl_m)
     # Checks the environment (the binaries) before anything is planned or written.
     sitl = None if autopilot == "sim" else SitlFleet(firmware, m, home, speedup=speedup)
@@ -76,6 +92,9 @@ def run_demo(args: argparse.Namespace) -> int:
     flight_plan = plan(planning_problem(scenario, firmware), args.algorithm)
     missions = scenario_missions(scenario, flight_plan, firmware)
     check_limits(scenario, missions, replanner(scenario, firmware, args.algorithm))
+    log_dir = out / "flight"
+    # Room for the logs before anything is written or flown (the monitor's own check).
+    check_log_dir(log_dir, log_bytes_needed(m, max(missions.expected_time_s, default=0.0)))
     plan_dir = out / "plan"
     written = write_outputs(plan_dir, scenario, flight_plan, missions)
     print(
@@ -88,6 +107,9 @@ def run_demo(args: argparse.Namespace) -> int:
         if sitl is None:
             print(f"2. starting {m} simulated copters on loopback at {speedup:g}x speed")
             sim = SimFleet(m, home, firmware=firmware, speedup=speedup, free_ports=True)
+            if lose is not None:
+                sim.vehicles[lose - 1].lose_in_flight_s = after_s
+                print(f"   vehicle {lose} will be lost {after_s:g} s into its flight")
             stack.enter_context(sim)
             targets = fleet_targets(sim.gcs_urls, m)
             heartbeat_wait_s = HEARTBEAT_WAIT_S
@@ -99,9 +121,14 @@ def run_demo(args: argparse.Namespace) -> int:
             stack.enter_context(sitl)
             targets = fleet_targets(sitl.urls, m, sitl.sysids)
             heartbeat_wait_s = SITL_CONNECT_TIMEOUT_S
-        log_dir = out / "flight"
         with FleetLinks(targets) as links:
-            monitor = open_monitor(plan_dir, targets, links, log_dir)
+            replan = getattr(args, "replan", True)
+            # The lost-after time is the vehicles' (simulated) seconds: the monitor counts
+            # the ground station's.
+            lost_after_s = args.lost_after / speedup if replan else None
+            monitor = open_monitor(plan_dir, targets, links, log_dir, lost_after_s=lost_after_s)
+            if monitor.replanner is not None:
+                monitor.replanner.clock_scale = speedup
             print("3. uploading, verifying by download, starting")
             board = ProgressBoard([t.vehicle for t in targets])
             outcomes = upload_fleet(

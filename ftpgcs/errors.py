@@ -28,6 +28,7 @@ class Failure(StrEnum):
     STALLED = "stalled"  # it stopped half-way (replies lost on a lossy link, a restart)
     MISMATCH = "mismatch"  # what it read back differs from what was sent
     PROTOCOL = "protocol"  # it broke the protocol (asked for an item that does not exist)
+    CONTENDED = "another ground station"  # busy with another station's transfer (DENIED)
 
 
 class FtpgcsError(Exception):

@@ -118,6 +118,41 @@ class LocalFrame:
         return _same_kind(enu.ndim == 1, lat, lon, alt)
 
     @overload
+    def on_field(self, east_m: float, north_m: float) -> tuple[float, float]: ...
+
+    @overload
+    def on_field(self, east_m: ArrayLike, north_m: ArrayLike) -> tuple[FloatArray, FloatArray]: ...
+
+    def on_field(
+        self, east_m: ArrayLike, north_m: ArrayLike
+    ) -> tuple[float, float] | tuple[FloatArray, FloatArray]:
+        """(lat_deg, lon_deg) of the point on the field (at the base's altitude) whose local
+        east/north are these: the exact inverse of ``to_local(lat, lon)``.
+
+        ``to_geodetic(e, n, 0)`` is the point on the tangent plane, which lies above the field
+        by the curvature drop (8 m at 10 km); read back at the field's altitude its east/north
+        differ by the drop times the angle from the base: 3.4 m at 65 km, enough to move a
+        waypoint out of a sensor's disk. So the point is found on the base's vertical through
+        (e, n) where its height is the field's; Newton's steps on ``up``, whose height changes
+        almost one for one with it, converge to well under a millimetre in three.
+
+        >>> frame = LocalFrame(-35.363262, 149.165237, 584.0)
+        >>> lat, lon = frame.on_field(-300.0, 65536.0)
+        >>> [round(x, 4) for x in frame.to_local(lat, lon)[:2]]
+        [-300.0, 65536.0]
+        """
+        e = np.asarray(east_m, dtype=float)
+        n = np.asarray(north_m, dtype=float)
+        up = np.zeros(np.broadcast(e, n).shape)
+        for _ in range(3):
+            lat, lon, alt = self.to_geodetic(e, n, up)
+            up = up - (np.asarray(alt) - self.alt_amsl_m)
+        lat, lon, _ = self.to_geodetic(e, n, up)
+        if np.ndim(lat) == 0:
+            return float(np.asarray(lat)), float(np.asarray(lon))
+        return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
+
+    @overload
     def to_local(
         self, lat_deg: float, lon_deg: float, alt_amsl_m: float | None = None
     ) -> tuple[float, float, float]: ...

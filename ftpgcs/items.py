@@ -40,6 +40,23 @@ class MavCmd(IntEnum):
     DO_CHANGE_SPEED = 178
 
 
+class MissionType(IntEnum):
+    """MAV_MISSION_TYPE: which of a vehicle's stores a transfer reads or writes."""
+
+    MISSION = 0
+    FENCE = 1
+    RALLY = 2
+
+
+class FenceCmd(IntEnum):
+    """The fence items of MAV_MISSION_TYPE_FENCE (never part of a flown mission)."""
+
+    POLYGON_VERTEX_INCLUSION = 5001  # param1: vertices in its polygon
+    POLYGON_VERTEX_EXCLUSION = 5002
+    CIRCLE_INCLUSION = 5003  # param1: radius in metres
+    CIRCLE_EXCLUSION = 5004
+
+
 class SpeedType(IntEnum):
     AIRSPEED = 0
     GROUND_SPEED = 1

@@ -101,7 +101,7 @@ def _outside(scenario: Scenario, fence: Polygon) -> str:
     frame = scenario.frame
     out = []
     for s in scenario.problem.sensors:
-        lat, lon, _ = frame.to_geodetic(s.east_m, s.north_m, 0.0)
+        lat, lon = frame.on_field(s.east_m, s.north_m)
         if not fence.contains(Point(float(lon), float(lat))):
             out.append(s.id)
     if out:

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 from scipy.spatial import cKDTree
 
 from ftpgcs.autopilots import Autopilot, autopilot
 from ftpgcs.errors import InputError, PlanningError
+from ftpgcs.fence import Fence, fence_from_limits
 from ftpgcs.geodesy import LocalFrame
 from ftpgcs.items import (
     POSITIONAL,
@@ -41,6 +42,7 @@ from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s
 from ftpgcs.planning.flown import fit_stops
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point, VehiclePlan
 from ftpgcs.planning.problem import Fleet, FlightRules, Problem
+from ftpgcs.planning.replan import Replan
 from ftpgcs.scenario import Scenario
 
 __all__ = [
@@ -60,6 +62,7 @@ __all__ = [
     "mission_from_items",
     "mission_legs",
     "planning_problem",
+    "replan_missions",
     "robust_check",
     "scenario_missions",
 ]
@@ -79,6 +82,8 @@ class Mission:
     horizontal_speed_m_s: float | None = None
     vertical_speed_m_s: float | None = None
     """The planned speeds, where known (a file read back may not say)."""
+    fence: Fence = field(default_factory=Fence)
+    """Uploaded with the mission (as MAV_MISSION_TYPE_FENCE) where not empty."""
 
     @property
     def home_item(self) -> MissionItem:
@@ -121,7 +126,7 @@ def mission_from_items(
 
 
 def _position(frame: LocalFrame, point: Point) -> tuple[int, int]:
-    lat, lon, _ = frame.to_geodetic(point[0], point[1], 0.0)
+    lat, lon = frame.on_field(point[0], point[1])
     return deg_e7(float(lat)), deg_e7(float(lon))
 
 
@@ -219,9 +224,11 @@ def build_missions(
     frame: LocalFrame,
     firmware: Firmware = Firmware.ARDUPILOT,
     params: AutopilotParams | None = None,
+    starts: Sequence[Point] | None = None,
 ) -> FleetMissions:
     """Every vehicle's mission for ``firmware``, with hovers fitted to the items as stored and
-    as flown in the robustness model.
+    as flown in the robustness model. With ``starts``, each vehicle is already in the air
+    there (a re-plan in flight: its legs begin there, with no take-off).
 
     ``params`` (default: the firmware's published defaults) give the robustness model
     (position error, acceptance radius) and the expected times. Each hover point is first
@@ -251,7 +258,8 @@ def build_missions(
     for k, vehicle in enumerate(plan.vehicles, start=1):
         items = _items_for(vehicle, frame, fleet, pilot, params.acceptance_radius_m)
         drafts.append(_mission(k, firmware, frame, items, fleet))
-    flights = [mission_legs(m, frame, problem) for m in drafts]
+    begin = list(starts) if starts is not None else [None] * len(drafts)
+    flights = [mission_legs(m, frame, problem, b) for m, b in zip(drafts, begin, strict=True)]
     fit = fit_stops(sizing, [f.legs for f in flights], params.acceptance_radius_m, pilot.hover_s)
     stops, hover_s = fit.stops, fit.hover_s
     missions = []
@@ -288,7 +296,7 @@ def build_missions(
                 item = replace(item, param1=seconds)
             items.append(item)
         missions.append(_mission(k + 1, firmware, frame, items, fleet))
-    final = [mission_legs(m, frame, problem).legs for m in missions]
+    final = [mission_legs(m, frame, problem, b).legs for m, b in zip(missions, begin, strict=True)]
     flown = [cut_corners(legs, params.acceptance_radius_m)[0] for legs in final]
     if evaluate(sizing, flown).short:
         raise PlanningError(
@@ -310,7 +318,52 @@ def build_missions(
 def scenario_missions(scenario: Scenario, plan: FlightPlan, firmware: Firmware) -> FleetMissions:
     """``build_missions`` for a scenario, with its [autopilot] overrides of the defaults."""
     params = autopilot(firmware).params(dict(scenario.autopilot))
-    return build_missions(plan, scenario.problem, scenario.frame, firmware, params)
+    built = build_missions(plan, scenario.problem, scenario.frame, firmware, params)
+    limits = scenario.limits
+    fence = fence_from_limits(
+        limits.fence_polygon, limits.max_distance_m, scenario.frame.lat_deg, scenario.frame.lon_deg
+    )
+    if not fence:
+        return built
+    # Every vehicle carries the whole fence: it is where the fleet may fly, not a share.
+    return replace(built, missions=tuple(replace(m, fence=fence) for m in built.missions))
+
+
+def replan_missions(
+    scenario: Scenario, firmware: Firmware, result: Replan, starts: Sequence[Point]
+) -> FleetMissions:
+    """The missions that fly a re-plan (planned in ``planning_problem``), each from where its
+    copter is (``starts``, in ``result.vehicles`` order), checked as any mission is: as
+    stored, and flown in the robustness model over the sensors still to collect."""
+    problem = planning_problem(scenario, firmware)
+    local = {g: k for k, g in enumerate(result.sensors)}
+    remaining = replace(
+        problem,
+        fleet=replace(problem.fleet, vehicles=len(result.vehicles)),
+        sensors=tuple(problem.sensors[g] for g in result.sensors),
+    )
+    fleet_plan = FlightPlan(
+        "replan",
+        tuple(
+            VehiclePlan(
+                tuple(
+                    replace(leg, sensor=local[leg.sensor]) if leg.sensor is not None else leg
+                    for leg in legs
+                ),
+                time_s,
+            )
+            for legs, time_s in zip(result.legs, result.time_s, strict=True)
+        ),
+        0.0,
+        0.0,
+        position_error_m=problem.position_error_m,
+    )
+    params = autopilot(firmware).params(dict(scenario.autopilot))
+    built = build_missions(fleet_plan, remaining, scenario.frame, firmware, params, starts)
+    numbered = tuple(
+        replace(m, vehicle=v) for m, v in zip(built.missions, result.vehicles, strict=True)
+    )
+    return replace(built, missions=numbered)
 
 
 def _mission(
@@ -347,8 +400,11 @@ class MissionFlight:
 _SAME_M = 1e-3
 
 
-def mission_legs(mission: Mission, frame: LocalFrame, problem: Problem) -> MissionFlight:
-    """Fly the items from the ground at home, as a copter in AUTO would, as model legs.
+def mission_legs(
+    mission: Mission, frame: LocalFrame, problem: Problem, start: Point | None = None
+) -> MissionFlight:
+    """Fly the items from the ground at home (or from ``start``, in the air: a mission
+    uploaded in flight), as a copter in AUTO would, as model legs.
 
     Each item is taken as the firmware keeps it (its altitude step, whole-second holds on
     ArduCopter). NAV_TAKEOFF climbs straight up and then, like PX4, goes to the item's
@@ -364,8 +420,8 @@ def mission_legs(mission: Mission, frame: LocalFrame, problem: Problem) -> Missi
     owner: list[int] = []
     vf, vh = problem.fleet.horizontal_speed_m_s, problem.fleet.vertical_speed_m_s
     seen_speed: dict[int, float] = {}
-    here: Point = (0.0, 0.0, 0.0)
-    flying = False
+    here: Point = (0.0, 0.0, 0.0) if start is None else start
+    flying = start is not None and start[2] > 0.0
 
     def sensor_at(p: Point) -> int | None:
         dist, i = tree.query(p[:2])

@@ -12,8 +12,10 @@ import math
 
 from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import InputError
+from ftpgcs.fence import MAX_POLYGON_VERTICES, Fence
 from ftpgcs.items import POSITIONAL, MavCmd, MavFrame, MissionItem, SpeedType
 from ftpgcs.mission import Mission
+from ftpgcs.planning.problem import MAX_SPEED_M_S
 
 NAV_FRAMES = frozenset(
     {
@@ -25,8 +27,6 @@ NAV_FRAMES = frozenset(
 )
 """Frames a positional item may use: both firmwares take these (no terrain frames)."""
 
-MAX_SPEED_M_S = 20.0
-"""Top of ArduCopter's WPNAV_SPEED range (2,000 cm/s) and of PX4's MPC_XY_CRUISE."""
 
 _COMMANDS = frozenset(MavCmd)  # the commands ftpgcs writes, and so can check
 
@@ -42,6 +42,7 @@ def validate_mission(mission: Mission, source: str) -> None:
         -90.0 <= home[0] <= 90.0 and -180.0 <= home[1] <= 180.0
     ):
         raise InputError(f"{source}: home {home} is not a position; nothing was sent")
+    validate_fence(mission.fence, source)
     items = mission.flight_items
     if not items:
         return  # a copter that stays on the ground: nothing to fly is safe
@@ -104,3 +105,38 @@ def _distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
     dx = math.radians(lon2 - lon1) * math.cos(mean)
     dy = math.radians(lat2 - lat1)
     return 6_371_000.0 * math.hypot(dx, dy)
+
+
+def validate_fence(fence: Fence, source: str) -> None:
+    """Raise InputError naming ``source`` and the shape that no autopilot would take."""
+    for k, polygon in enumerate(fence.polygons, start=1):
+        where = f"{source}: fence polygon {k}"
+        n = len(polygon.vertices_deg)
+        if not 3 <= n <= MAX_POLYGON_VERTICES:
+            raise InputError(
+                f"{where}: {n} vertices, a fence polygon needs 3 to {MAX_POLYGON_VERTICES}; "
+                "nothing was sent"
+            )
+        for j, (lat, lon) in enumerate(polygon.vertices_deg, start=1):
+            problem = _position_problem(lat, lon)
+            if problem:
+                raise InputError(f"{where}: vertex {j}: {problem}; nothing was sent")
+    for k, circle in enumerate(fence.circles, start=1):
+        where = f"{source}: fence circle {k}"
+        problem = _position_problem(circle.lat_deg, circle.lon_deg)
+        if problem:
+            raise InputError(f"{where}: centre: {problem}; nothing was sent")
+        if not (math.isfinite(circle.radius_m) and circle.radius_m > 0):
+            raise InputError(
+                f"{where}: radius {circle.radius_m} m is not a positive number; nothing was sent"
+            )
+
+
+def _position_problem(lat: float, lon: float) -> str | None:
+    if not (math.isfinite(lat) and math.isfinite(lon)):
+        return f"({lat}, {lon}) is not a position"
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        return f"({lat}, {lon}) is out of range"
+    if lat == 0.0 and lon == 0.0:
+        return "lat = lon = 0, which autopilots read as 'here'"
+    return None

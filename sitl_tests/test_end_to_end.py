@@ -56,6 +56,19 @@ def fly_and_check(fleet: Fleet, tmp_path: Path, scenario_path: Path = SCENARIO) 
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     # Every mission accepted and read back equal.
     assert run.stdout.count("uploaded and verified") == len(fleet.urls), run.stdout
+    if load_scenario(scenario_path).limits.fence_polygon:
+        # The fence too, where the autopilot keeps one (our MAVSDK-based simulator does not).
+        kept = fleet.name != "sim"
+        fenced = run.stdout.count("fence of 5 items verified")
+        assert fenced == (len(fleet.urls) if kept else 0), run.stdout
+        if fleet.name == "sim":
+            assert run.stderr.count("it keeps no fence (MISSION_ACK UNSUPPORTED)") == len(
+                fleet.urls
+            )
+        elif fleet.firmware == "ardupilot":  # FENCE_ENABLE is 0 by default
+            assert run.stderr.count("FENCE_ENABLE is 0: it keeps") == len(fleet.urls), run.stderr
+        else:  # PX4's GF_ACTION defaults to 2 (hold): enforced, nothing to warn about
+            assert "warning" not in run.stderr, run.stderr
 
     report = ftpgcs("report", str(log), timeout_s=120)
     assert report.returncode == 0, report.stdout + report.stderr

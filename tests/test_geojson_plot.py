@@ -150,7 +150,7 @@ def test_sensors_and_base_are_where_the_frame_puts_them(fig7: tuple[Scenario, Fl
     back = _local(scenario, [f["geometry"]["coordinates"] for f in sensors])
     # 9 decimals of a degree round to 0.1 mm; 1 cm leaves room for the frame's own round trip.
     np.testing.assert_allclose(back, scenario.problem.xy_m, atol=0.01)
-    lat_deg, lon_deg, _ = scenario.frame.to_geodetic(*scenario.problem.xy_m.T, 0.0)
+    lat_deg, lon_deg = scenario.frame.on_field(*scenario.problem.xy_m.T)
     lon_lat = np.array([f["geometry"]["coordinates"] for f in sensors])
     # At least 7 decimals of a degree (1 cm): the file keeps 9.
     np.testing.assert_allclose(lon_lat, np.column_stack([lon_deg, lat_deg]), rtol=0, atol=1e-9)

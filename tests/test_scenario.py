@@ -227,8 +227,15 @@ BAD_TOML = [
         "horizontal_speed_m_s = 10.0",
         "horizontal_speed_m_s = 0",
         "fleet.horizontal_speed_m_s",
-        "must be > 0",
+        "must be in [0.1, 20] m/s, got 0",
     ),
+    (
+        "vertical_speed_m_s = 2.0",
+        "vertical_speed_m_s = 25",
+        "fleet.vertical_speed_m_s",
+        "must be in [0.1, 20] m/s, got 25",
+    ),
+    ("ref_snr_db = 80.0", "ref_snr_db = 400", "radio.ref_snr_db", "must be in [-100, 300] dB"),
     (
         "vertical_speed_m_s = 2.0",
         "vertical_speed_m_s = false",
@@ -594,3 +601,19 @@ def test_a_sensor_far_from_the_base_is_refused_as_a_likely_sign_slip(tmp_path):
     error = refused(path)
     assert error.sensor == "far"
     assert "km from the base" in str(error) and "signs of lat and lon" in str(error)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "sensor", "words"),
+    [
+        # A hover no mission can hold, or data the evaluator cannot tell from none.
+        ("bandwidth = 2.0", "bandwidth = 1e-300", "s4", "needs 3.85e+299 s of hover"),
+        ("data = 1.74", "data = 1e-300", "s1", "its data takes 6.02e-302 s to send"),
+    ],
+)
+def test_data_no_mission_can_collect_names_the_sensor(
+    tmp_path: Path, old: str, new: str, sensor: str, words: str
+) -> None:
+    error = refused(write(tmp_path, SMALL.replace(old, new, 1)))
+    assert (error.sensor, error.field) == (sensor, "data")
+    assert words in error.problem

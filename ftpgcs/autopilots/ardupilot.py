@@ -140,6 +140,9 @@ class ArduCopter(Autopilot):
     land_modes: ClassVar[frozenset[str]] = frozenset({"LAND"})
     takeoff_modes: ClassVar[frozenset[str]] = frozenset({"THROW"})
     start_modes: ClassVar[frozenset[str]] = frozenset({"GUIDED"})
+    # 0 by default: an uploaded polygon or circle is kept but not enforced until it is 1.
+    params_bytewise: ClassVar[bool] = False
+    fence_switch: ClassVar[str] = "FENCE_ENABLE"
 
     def stored(self, item: MissionItem) -> MissionItem:
         p1, p2, p3, p4 = item.params

@@ -17,7 +17,15 @@ from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import ClassVar
 
-from ftpgcs.items import POSITIONAL, Firmware, MavCmd, MavFrame, MissionItem, SpeedType
+from ftpgcs.items import (
+    POSITIONAL,
+    Firmware,
+    MavCmd,
+    MavFrame,
+    MissionItem,
+    MissionType,
+    SpeedType,
+)
 from ftpgcs.planning.flight_time import AutopilotParams, with_overrides
 
 
@@ -80,6 +88,20 @@ def _same(a: float, b: float, tolerance: float) -> bool:
     return abs(a - b) <= tolerance + 1e-6 * abs(a)
 
 
+def _fence_differences(a: MissionItem, b: MissionItem) -> list[str]:
+    """A fence item is its command, position and param1 (vertex count or radius): all that
+    ArduPilot keeps of one, and all that either firmware enforces."""
+    where = f"fence item {a.seq}"
+    if a.command != b.command:
+        return [f"{where}: command {a.command} read back as {b.command}"]
+    out = []
+    if (a.x, a.y) != (b.x, b.y):
+        out.append(f"{where}: position {a.x},{a.y} read back as {b.x},{b.y}")
+    if not _same(a.param1, b.param1, 1e-3):
+        out.append(f"{where}: param1 {a.param1} read back as {b.param1}")
+    return out
+
+
 class Autopilot(ABC):
     """One firmware's facts and habits. Instances are stateless; see ``autopilot()``."""
 
@@ -108,6 +130,11 @@ class Autopilot(ABC):
     takeoff_modes: ClassVar[frozenset[str]]
     start_modes: ClassVar[frozenset[str]] = frozenset()
     """Modes its start sequence takes off in before the mission (ArduCopter: GUIDED)."""
+    params_bytewise: ClassVar[bool]
+    """Whether PARAM_VALUE carries an integer's bytes in its float (PX4), not its value cast
+    to a float (ArduPilot): the two encodings the parameter protocol allows."""
+    fence_switch: ClassVar[str]
+    """The parameter that makes it enforce an uploaded fence (0: it keeps but ignores it)."""
     quiet_streams: ClassVar[tuple[tuple[int, float], ...]] = ()
     """(message id, interval in microseconds, -1: off) for the streams a ground station of
     ours has no use for, asked for once it is heard (MAV_CMD_SET_MESSAGE_INTERVAL)."""
@@ -137,6 +164,9 @@ class Autopilot(ABC):
             return [f"{len(sent)} items sent, {len(read)} read back"]
         out = []
         for raw_a, raw_b in zip(sent, read, strict=True):
+            if raw_a.mission_type == MissionType.FENCE:
+                out += _fence_differences(raw_a, raw_b)
+                continue
             if self.home_at_seq0 and raw_a.seq == 0:
                 continue  # its seq 0 is its own home, whatever we sent
             # Compared as stored, reported as sent and as read.

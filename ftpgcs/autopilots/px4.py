@@ -130,6 +130,9 @@ class Px4(Autopilot):
     return_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.RTL"})
     land_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.LAND", "AUTO.PRECLAND"})
     takeoff_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.TAKEOFF"})
+    # What it does on a breach; 0 is "none" (it then only warns).
+    params_bytewise: ClassVar[bool] = True
+    fence_switch: ClassVar[str] = "GF_ACTION"
     # Its onboard link (the one SITL gives each instance) streams about 1,200 messages a
     # second at a speed-up of 5: parsing them starved a 2-core machine until SIH missed its
     # sensor deadlines and PX4 failed safe in flight. Ours reads none of these.

@@ -119,8 +119,8 @@ def _feature(geometry: dict[str, Any] | None, properties: dict[str, Any]) -> Fea
 
 def _lon_lat(scenario: Scenario, east_m: ArrayLike, north_m: ArrayLike) -> tuple[Any, Any]:
     """Rounded lon and lat lists of points on the field, in one vectorised conversion."""
-    lat, lon, _ = scenario.frame.to_geodetic(
-        np.asarray(east_m, dtype=float), np.asarray(north_m, dtype=float), 0.0
+    lat, lon = scenario.frame.on_field(
+        np.asarray(east_m, dtype=float), np.asarray(north_m, dtype=float)
     )
     return (
         np.round(lon, _DEG_DECIMALS).tolist(),

@@ -78,6 +78,10 @@ def track_points(legs: tuple[Leg, ...] | list[Leg]) -> list[Point]:
     return points
 
 
+LABELS_MAX = 300
+"""Sensor ids and hover times are written beside their marks on fields up to this size."""
+
+
 def render_plot(scenario: Scenario, plan: FlightPlan) -> bytes:
     """The PNG image of ``plan`` over ``scenario``'s field."""
     problem = scenario.problem
@@ -110,8 +114,9 @@ def render_plot(scenario: Scenario, plan: FlightPlan) -> bytes:
     )
     ax.scatter(xy[:, 0], xy[:, 1], s=12, color="black", zorder=5)
     # Ids are small and grey: they are for finding a sensor named in a report, not for reading.
+    # On big fields they would be an unreadable grey carpet that takes a minute to draw.
     small = max(5.0, 7.5 - problem.n / 40)
-    for s in problem.sensors:
+    for s in problem.sensors if problem.n <= LABELS_MAX else ():
         ax.annotate(
             s.id,
             (s.east_m, s.north_m),
@@ -135,7 +140,7 @@ def render_plot(scenario: Scenario, plan: FlightPlan) -> bytes:
             line.set_linestyle(":")
         vehicle_handles.append(line)
         _arrows(ax, points, colour)
-        _stops(ax, vehicle.legs, colour, cruise_alt_m)
+        _stops(ax, vehicle.legs, colour, cruise_alt_m, labelled=problem.n <= LABELS_MAX)
         _number(ax, points, k, colour)
 
     ax.scatter(
@@ -253,8 +258,11 @@ def _arrows(ax: Axes, points: np.ndarray, colour: str) -> None:
         )
 
 
-def _stops(ax: Axes, legs: tuple[Leg, ...], colour: str, cruise_alt_m: float) -> None:
-    """Mark where the vehicle stops to listen: hovers at the cruise altitude, and dives."""
+def _stops(
+    ax: Axes, legs: tuple[Leg, ...], colour: str, cruise_alt_m: float, labelled: bool
+) -> None:
+    """Mark where the vehicle stops to listen: hovers at the cruise altitude, and dives;
+    with ``labelled``, say how long (and how deep) beside each."""
     hovers: list[tuple[Point, float]] = []
     dives: list[tuple[Point, float]] = []
     for j, leg in enumerate(legs):
@@ -292,6 +300,8 @@ def _stops(ax: Axes, legs: tuple[Leg, ...], colour: str, cruise_alt_m: float) ->
             linewidth=0.7,
             zorder=4,
         )
+    if not labelled:
+        return
     # A rounded "0.0 s" next to a marker would read as a mistake, so short hovers say nothing.
     labels = [(p, _seconds(held_s)) for p, held_s in hovers if held_s >= 0.05]
     for p, held_s in dives:

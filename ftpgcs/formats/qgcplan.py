@@ -2,18 +2,21 @@
 
 QGroundControl keeps home apart, in ``plannedHomePosition``, so the items are the mission
 without ArduPilot's seq-0 home. MAVSDK's importer refuses a file without ``geoFence`` and
-``rallyPoints``, so both are written, empty.
+``rallyPoints``, so both are always written: the fence is the mission's own (a scenario's
+[limits]), rally points are empty.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from ftpgcs.autopilots import autopilot, by_mav_autopilot
 from ftpgcs.errors import InputError
+from ftpgcs.fence import Fence, FenceCircle, FencePolygon
 from ftpgcs.formats.atomic import write_text
 from ftpgcs.mission import (
     POSITIONAL,
@@ -58,6 +61,48 @@ def _simple_item(item: MissionItem, jump_id: int) -> dict[str, Any]:
     return out
 
 
+def _geofence(fence: Fence) -> dict[str, Any]:
+    """QGroundControl's geoFence (version 2): inclusion/exclusion polygons and circles."""
+    return {
+        "circles": [
+            {
+                "circle": {"center": [c.lat_deg, c.lon_deg], "radius": c.radius_m},
+                "inclusion": c.inclusion,
+                "version": 1,
+            }
+            for c in fence.circles
+        ],
+        "polygons": [
+            {
+                "inclusion": p.inclusion,
+                "polygon": [[lat, lon] for lat, lon in p.vertices_deg],
+                "version": 1,
+            }
+            for p in fence.polygons
+        ],
+        "version": 2,
+    }
+
+
+def _read_geofence(doc: dict[str, Any]) -> Fence:
+    """The plan's geoFence; a file without one (QGroundControl's older ones) has none."""
+    raw = doc.get("geoFence") or {}
+    polygons = tuple(
+        FencePolygon(
+            tuple((float(lat), float(lon)) for lat, lon in p["polygon"]),
+            bool(p.get("inclusion", True)),
+        )
+        for p in raw.get("polygons", [])
+    )
+    circles = []
+    for c in raw.get("circles", []):
+        lat, lon = (float(v) for v in c["circle"]["center"])
+        circles.append(
+            FenceCircle(lat, lon, float(c["circle"]["radius"]), bool(c.get("inclusion", True)))
+        )
+    return Fence(polygons, tuple(circles))
+
+
 def plan_document(mission: Mission) -> dict[str, Any]:
     speed = mission.horizontal_speed_m_s or _DEFAULT_SPEED_M_S
     return {
@@ -80,7 +125,7 @@ def plan_document(mission: Mission) -> dict[str, Any]:
                 _simple_item(item, k) for k, item in enumerate(mission.flight_items, start=1)
             ],
         },
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": _geofence(mission.fence),
         "rallyPoints": {"points": [], "version": 2},
     }
 
@@ -137,6 +182,7 @@ def read_qgc_plan(path: Path, vehicle: int = 1, firmware: Firmware | None = None
                     z=params[6] if positional else 0.0,
                 )
             )
+        fence = _read_geofence(doc)
     except InputError:
         raise
     except KeyError as error:
@@ -145,4 +191,5 @@ def read_qgc_plan(path: Path, vehicle: int = 1, firmware: Firmware | None = None
         ) from None
     except (TypeError, ValueError, AttributeError) as error:
         raise InputError(f"{path}: malformed plan: {error}") from None
-    return mission_from_items(vehicle, firmware, home, items, home_alt_amsl_m=alt)
+    read = mission_from_items(vehicle, firmware, home, items, home_alt_amsl_m=alt)
+    return replace(read, fence=fence)

@@ -12,6 +12,7 @@ position estimate for the first tens of seconds after boot).
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -138,6 +139,52 @@ def _drain(link: Link, clock: Clock, seconds: float) -> list[Message]:
         if message is not None:
             heard.append(message)
     return heard
+
+
+PARAM_REPLY_S = 1.0
+
+
+_INT_TYPES = {
+    mavlink.MAV_PARAM_TYPE_UINT8: "<B",
+    mavlink.MAV_PARAM_TYPE_INT8: "<b",
+    mavlink.MAV_PARAM_TYPE_UINT16: "<H",
+    mavlink.MAV_PARAM_TYPE_INT16: "<h",
+    mavlink.MAV_PARAM_TYPE_UINT32: "<I",
+    mavlink.MAV_PARAM_TYPE_INT32: "<i",
+}
+
+
+def read_param(link: Link, name: str, bytewise: bool, clock: Clock | None = None) -> float | None:
+    """The vehicle's parameter ``name`` (PARAM_REQUEST_READ), or None when it never says.
+
+    ``bytewise``: the autopilot sends an integer parameter's bytes in the float field (PX4)
+    rather than the integer cast to a float (ArduPilot).
+    """
+    clock = clock or MonotonicClock()
+    request = encoder.param_request_read_encode(
+        link.sysid, AUTOPILOT_COMPID, name.encode("ascii"), -1
+    )
+    for _ in range(RETRIES + 1):
+        link.send(request)
+        deadline = clock.now() + PARAM_REPLY_S
+        while (left := deadline - clock.now()) > 0:
+            message = link.recv(left)
+            if message is None:
+                break
+            if message.get_type() == "PARAM_VALUE" and _param_id(message) == name:
+                value = float(message.param_value)
+                form = _INT_TYPES.get(int(message.param_type))
+                if bytewise and form is not None:
+                    raw = struct.pack("<f", value)
+                    return float(struct.unpack(form, raw[: struct.calcsize(form)])[0])
+                return value
+    return None
+
+
+def _param_id(message: Message) -> str:
+    raw = message.param_id
+    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
+    return text.rstrip("\x00")
 
 
 def quiet_streams(link: Link, firmware: Firmware) -> None:

@@ -5,6 +5,10 @@ vehicle's queue (only the autopilot component, compid 1, is kept for the protoco
 every message it hears to an optional .tlog, and a thread that sends our GCS HEARTBEAT at
 1 Hz from the start: a vehicle listening on UDP only learns where we are from our first
 packet, so waiting for its heartbeat before sending anything could wait forever.
+
+With a signing key every message sent is signed, and a message not signed with the key is
+ignored and counted per system (``signing_counts``). SETUP_SIGNING carries a key in clear: it
+is never written to the .tlog nor handed to anyone, in either direction.
 """
 
 from __future__ import annotations
@@ -17,15 +21,25 @@ import struct
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, BinaryIO
 
 from ftpgcs.errors import InputError, LinkError
+from ftpgcs.link.signing import (
+    ANSWERS,
+    SETUP_SIGNING,
+    SigningCounts,
+    SigningKey,
+    next_link_id,
+    signing_timestamp,
+)
 from ftpgcs.link.transport import AUTOPILOT_COMPID, GCS_COMPID, GCS_SYSID, Message, encoder, mavlink
 
 SCHEMES = ("udpin", "udpout", "udp", "tcp", "serial")
 _INBOX_SIZE = 10_000
+_MAVLINK2_MAGIC = 0xFD
+_IFLAG_SIGNED = 0x01
 _HOST_PORT = re.compile(r"^(?P<host>[A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):(?P<port>\d+)$")
 
 
@@ -123,7 +137,11 @@ class Connection:
         tlog: Path | None = None,
         heartbeat_hz: float = 1.0,
         connect_timeout_s: float = 10.0,
+        signing: SigningKey | None = None,
+        accept_unsigned: bool = False,
     ) -> None:
+        """``signing``: sign everything sent with this key and ignore what is not signed with
+        it, unless ``accept_unsigned`` (set up a vehicle that has no key yet)."""
         mavutil = _mavutil()
         url = LinkUrl.parse(url) if isinstance(url, str) else url
         self.url = url
@@ -142,6 +160,12 @@ class Connection:
         except Exception as error:  # pymavlink raises bare OSErrors and SerialExceptions
             raise LinkError(f"{url}: cannot open: {error}") from None
         self._send_lock = threading.Lock()
+        self.signing = signing
+        self._accept_unsigned = accept_unsigned
+        self._unverified = False  # set by pymavlink, on the reader thread, per message
+        self._counts: dict[int, SigningCounts] = {}
+        if signing is not None:
+            self._setup_signing(signing)
         self._queues: dict[int, queue.Queue[Message]] = {}
         self._queues_lock = threading.Lock()
         self._heard: set[int] = set()
@@ -156,17 +180,99 @@ class Connection:
         )
         self._beat.start()
 
+    # -- signing ----------------------------------------------------------------------------
+
+    def _setup_signing(self, key: SigningKey) -> None:
+        mav = self._conn.mav
+        self._conn.setup_signing(
+            key.secret,
+            sign_outgoing=True,
+            allow_unsigned_callback=self._unsigned,
+            initial_timestamp=signing_timestamp(),
+            link_id=next_link_id(),
+        )
+        check = mav.check_signature
+
+        def locked_check(msgbuf: bytearray, sysid: int, compid: int) -> bool:
+            # pymavlink raises its timestamp to every one it verifies (reader thread) and
+            # counts it up on every signed send (our senders), unlocked: a lost update would
+            # send one timestamp twice, and the vehicle ignores the second as a replay.
+            with self._send_lock:
+                return bool(check(msgbuf, sysid, compid))
+
+        mav.check_signature = locked_check
+
+    def _unsigned(self, _mav: object, _msgid: int) -> bool:
+        # pymavlink asks for every unsigned or wrongly signed message once a key is set.
+        self._unverified = True
+        return self._accept_unsigned
+
+    def accept_unsigned(self, accept: bool) -> None:
+        """Take (True) or ignore (False) messages not signed with our key from now on."""
+        self._accept_unsigned = accept
+
+    def signing_timestamp(self) -> int:
+        """The signing timestamp our next message carries (0 without a key)."""
+        with self._send_lock:
+            return int(self._conn.mav.signing.timestamp)
+
+    def signing_counts(self) -> dict[int, SigningCounts]:
+        """Per system id: what signing made of its messages so far."""
+        with self._queues_lock:
+            return dict(self._counts)
+
+    def _count(self, sysid: int, **more: int) -> None:
+        with self._queues_lock:
+            old = self._counts.get(sysid, SigningCounts())
+            self._counts[sysid] = replace(
+                old, **{name: getattr(old, name) + n for name, n in more.items()}
+            )
+
+    def _count_ignored(self, frame: bytes) -> None:
+        if len(frame) < 7:
+            return
+        if frame[0] == _MAVLINK2_MAGIC:
+            signed = bool(frame[2] & _IFLAG_SIGNED)
+            self._count(frame[5], **{"bad_signature" if signed else "unsigned": 1})
+        else:  # MAVLink 1 cannot be signed
+            self._count(frame[3], unsigned=1)
+
+    def _count_taken(self, message: Message, unverified: bool) -> None:
+        sysid = message.get_srcSystem()
+        kind = message.get_type()
+        signed = bool(message.get_header().incompat_flags & _IFLAG_SIGNED)
+        more = {"heartbeats": int(kind == "HEARTBEAT"), "answers": int(kind in ANSWERS)}
+        if self.signing is None:
+            more["unchecked_signed"] = int(signed)
+        elif unverified:  # taken while a setup accepts messages without our signature
+            more["bad_signature" if signed else "unsigned"] = 1
+        else:
+            more["verified"] = 1
+        self._count(sysid, **more)
+
     # -- sending ----------------------------------------------------------------------------
 
     def send(self, message: Message) -> None:
+        self._send(message, signed=True)
+
+    def send_unsigned(self, message: Message) -> None:
+        """Send one message without a signature, even on a signed link (to probe a vehicle)."""
+        self._send(message, signed=False)
+
+    def _send(self, message: Message, *, signed: bool) -> None:
         if self._closed:
             raise LinkError(f"{self.url}: the link is closed")
+        signing = self._conn.mav.signing
         with self._send_lock:
+            sign = signing.sign_outgoing
+            signing.sign_outgoing = sign and signed
             try:
                 self._conn.mav.send(message)
             except OSError as error:
                 raise LinkError(f"{self.url}: send failed: {error}") from None
-        if self._tlog is not None:
+            finally:
+                signing.sign_outgoing = sign
+        if self._tlog is not None and message.get_type() != SETUP_SIGNING:
             self._tlog.write(message)
 
     def _heartbeat(self, hz: float) -> None:
@@ -190,8 +296,21 @@ class Connection:
                     return
                 time.sleep(0.05)
                 continue
-            if message is None or message.get_type() == "BAD_DATA":
+            unverified, self._unverified = self._unverified, False
+            if message is None:
                 continue
+            kind = message.get_type()
+            if kind == "BAD_DATA":
+                if unverified:  # ignored for its signature: say from whom
+                    self._count_ignored(bytes(message.data))
+                continue
+            if kind == SETUP_SIGNING:
+                continue  # someone else's key, in clear: never logged, never passed on
+            if self.signing is not None and kind.startswith("UNKNOWN"):
+                # pymavlink hands back messages of ids it does not know before it checks
+                # their signature: unverified, so ignored.
+                continue
+            self._count_taken(message, unverified)
             if self._tlog is not None:
                 self._tlog.write(message)
             for listener in list(self._listeners):

@@ -12,10 +12,13 @@ import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from ftpgcs.errors import FtpgcsError, InputError, LinkError
-from ftpgcs.link.commands import quiet_streams, start_mission
+from ftpgcs.autopilots import autopilot
+from ftpgcs.errors import FtpgcsError, InputError, LinkError, MissionTransferError
+from ftpgcs.items import MissionType
+from ftpgcs.link.commands import quiet_streams, read_param, start_mission
 from ftpgcs.link.connection import Connection, LinkUrl, VehicleLink
-from ftpgcs.link.mission_protocol import TransferResult, put_mission
+from ftpgcs.link.mission_protocol import UNSUPPORTED, TransferResult, put_mission
+from ftpgcs.link.signing import SigningKey
 from ftpgcs.link.transport import Clock, Link, MonotonicClock
 from ftpgcs.mission import Firmware, Mission
 
@@ -75,16 +78,56 @@ def wait_heartbeat(link: Link, timeout_s: float, clock: Clock | None = None) -> 
     raise LinkError(f"vehicle {link.sysid}: no HEARTBEAT within {timeout_s:g} s; is it there?")
 
 
+@dataclass(frozen=True)
+class FenceOutcome:
+    transfer: TransferResult | None
+    """The fence's upload, verified by download; None when the vehicle keeps no fence."""
+    warning: str | None = None
+    """Why the fence will not be enforced (or may not be), in words; None when it will."""
+
+
+def put_fence(link: Link, mission: Mission, firmware: Firmware) -> FenceOutcome:
+    """Upload the mission's fence as MAV_MISSION_TYPE_FENCE, verified by download, and read
+    the parameter that says whether the autopilot enforces it.
+
+    A vehicle that answers UNSUPPORTED (an autopilot built without a fence, or our
+    MAVSDK-based simulator) keeps none: reported, not a failure, since the missions were
+    checked against the fence on the ground. Any other failure raises, naming the fence.
+    """
+    try:
+        transfer = put_mission(
+            link, mission.fence.items(), firmware, mission_type=MissionType.FENCE
+        )
+    except MissionTransferError as error:
+        if error.ack == UNSUPPORTED:
+            return FenceOutcome(None, f"it keeps no fence (MISSION_ACK {error.ack})")
+        raise MissionTransferError(
+            error.sysid, f"fence {error.step}", error.reason, ack=error.ack, kind=error.kind
+        ) from None
+    pilot = autopilot(firmware)
+    switch = pilot.fence_switch
+    value = read_param(link, switch, pilot.params_bytewise)
+    if value is None:
+        return FenceOutcome(transfer, f"{switch} did not answer: it may not enforce the fence")
+    if value == 0:
+        return FenceOutcome(transfer, f"{switch} is 0: it keeps the fence but will not enforce it")
+    return FenceOutcome(transfer)
+
+
 class FleetLinks:
     """Open connections (one per distinct URL) and each vehicle's link over them."""
 
-    def __init__(self, targets: Sequence[VehicleTarget]) -> None:
+    def __init__(
+        self, targets: Sequence[VehicleTarget], *, signing: SigningKey | None = None
+    ) -> None:
+        """``signing``: every link signs with this key and ignores what is not signed with it."""
         self.targets = list(targets)
+        self.signing = signing
         self._connections: dict[LinkUrl, Connection] = {}
         try:
             for target in self.targets:
                 if target.url not in self._connections:
-                    self._connections[target.url] = Connection(target.url)
+                    self._connections[target.url] = Connection(target.url, signing=signing)
         except BaseException:
             self.close()
             raise
@@ -116,6 +159,8 @@ class VehicleOutcome:
     transfer: TransferResult | None
     started: bool
     error: str | None
+    fence: FenceOutcome | None = None
+    """None: the mission has no fence."""
 
     @property
     def ok(self) -> bool:
@@ -151,6 +196,7 @@ def upload_fleet(
 
     def one(target: VehicleTarget, mission: Mission) -> None:
         transfer: TransferResult | None = None
+        fence: FenceOutcome | None = None
         started = False
         try:
             if uploader is not None:
@@ -171,6 +217,10 @@ def upload_fleet(
                     ) from None
 
                 quiet_streams(link, firmware)
+                if mission.fence:
+                    # The fence first: a mission is never on board without the fence it
+                    # was checked against.
+                    fence = put_fence(link, mission, firmware)
 
                 def report(done: int, total: int) -> None:
                     if progress is not None:
@@ -182,15 +232,20 @@ def upload_fleet(
                 start_mission(links.link(target), firmware, takeoff_alt_m)
                 started = True
             outcomes[target.vehicle] = VehicleOutcome(
-                target.vehicle, target.sysid, transfer, started, None
+                target.vehicle, target.sysid, transfer, started, None, fence
             )
         except FtpgcsError as error:
             outcomes[target.vehicle] = VehicleOutcome(
-                target.vehicle, target.sysid, transfer, started, str(error)
+                target.vehicle, target.sysid, transfer, started, str(error), fence
             )
         except Exception as error:  # a bug must not take the other vehicles down with it
             outcomes[target.vehicle] = VehicleOutcome(
-                target.vehicle, target.sysid, transfer, started, f"internal error: {error!r}"
+                target.vehicle,
+                target.sysid,
+                transfer,
+                started,
+                f"internal error: {error!r}",
+                fence,
             )
 
     by_vehicle = {m.vehicle: m for m in missions}

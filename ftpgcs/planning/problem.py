@@ -26,6 +26,23 @@ def _finite(name: str, value: float) -> None:
         raise ScenarioError(f"must be a finite number, got {value!r}", field=name)
 
 
+MIN_SPEED_M_S = 0.1
+MAX_SPEED_M_S = 20.0
+"""Copter speeds ftpgcs plans for: the top is that of ArduCopter's WPNAV_SPEED range (2,000
+cm/s) and of PX4's MPC_XY_CRUISE."""
+
+MAX_HOVER_S = 65_535.0
+"""The longest hover any sensor may need (ArduCopter keeps a hover in 16 bits of seconds;
+no battery lasts 18 hours)."""
+
+MIN_HOVER_S = 1e-6
+"""The least time a sensor's data may take at the best rate: below it, the data is lost in
+the evaluator's rounding (a visit that grazes the disk collects it or not by a hair)."""
+
+REF_SNR_DB_RANGE = (-100.0, 300.0)
+"""gamma0 in dB: wide of any radio, and inside what a float can raise 10 to."""
+
+
 def _positive(name: str, value: float) -> None:
     _finite(name, value)
     if value <= 0:
@@ -45,6 +62,12 @@ class Radio:
         _positive("radio.range_m", self.range_m)
         _positive("radio.bandwidth", self.bandwidth)
         _finite("radio.ref_snr_db", self.ref_snr_db)
+        low, high = REF_SNR_DB_RANGE
+        if not low <= self.ref_snr_db <= high:
+            raise ScenarioError(
+                f"must be in [{low:g}, {high:g}] dB, got {self.ref_snr_db!r}",
+                field="radio.ref_snr_db",
+            )
         _finite("radio.path_loss_exponent", self.path_loss_exponent)
         if not 2.0 <= self.path_loss_exponent < 4.0:
             raise ScenarioError(
@@ -78,8 +101,14 @@ class Fleet:
             raise ScenarioError(f"must be >= 1, got {self.vehicles}", field="fleet.vehicles")
         _positive("fleet.cruise_alt_m", self.cruise_alt_m)
         _positive("fleet.min_alt_m", self.min_alt_m)
-        _positive("fleet.horizontal_speed_m_s", self.horizontal_speed_m_s)
-        _positive("fleet.vertical_speed_m_s", self.vertical_speed_m_s)
+        for name in ("horizontal_speed_m_s", "vertical_speed_m_s"):
+            speed = getattr(self, name)
+            _finite(f"fleet.{name}", speed)
+            if not MIN_SPEED_M_S <= speed <= MAX_SPEED_M_S:
+                raise ScenarioError(
+                    f"must be in [{MIN_SPEED_M_S:g}, {MAX_SPEED_M_S:g}] m/s, got {speed!r}",
+                    field=f"fleet.{name}",
+                )
         if self.min_alt_m >= self.cruise_alt_m:
             raise ScenarioError(
                 f"must be below fleet.cruise_alt_m ({self.cruise_alt_m}), got {self.min_alt_m}",
@@ -177,6 +206,35 @@ class Problem:
                 raise ScenarioError("the id is used twice", sensor=sensor.id)
             seen.add(sensor.id)
         self._check_disjoint()
+        self._check_hover_time()
+
+    def _check_hover_time(self) -> None:
+        # The least time any plan spends on a sensor: all of it at the best rate, straight
+        # above at the lowest altitude. Past MAX_HOVER_S no mission can hold it (and a planner
+        # handed an infinite service time has nothing to optimise).
+        radio, h0 = self.radio, self.fleet.min_alt_m
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            best_rate = (
+                0.5 * radio.bandwidth * np.log2(1.0 + radio.ref_snr / h0**radio.path_loss_exponent)
+            )
+            need_s = self.data / best_rate
+        worst = int(np.argmax(np.where(np.isfinite(need_s), need_s, np.inf)))
+        if not need_s[worst] <= MAX_HOVER_S:  # also catches nan
+            raise ScenarioError(
+                f"needs {need_s[worst]:.3g} s of hover at the best rate (straight above at "
+                f"fleet.min_alt_m), more than the {MAX_HOVER_S:,.0f} s any mission holds: check "
+                "radio.bandwidth, radio.ref_snr_db and its data",
+                field="data",
+                sensor=self.sensors[worst].id,
+            )
+        least = int(np.argmin(need_s))
+        if need_s[least] < MIN_HOVER_S:
+            raise ScenarioError(
+                f"its data takes {need_s[least]:.3g} s to send at the best rate, under "
+                f"{MIN_HOVER_S:g} s: give data in larger units (and radio.bandwidth in the same)",
+                field="data",
+                sensor=self.sensors[least].id,
+            )
 
     def _check_disjoint(self) -> None:
         # The paper assumes disjoint data-collection disks; touching (distance exactly 2r) is

@@ -27,16 +27,22 @@ class Stop:
     hover_s: float = 0.0
 
 
-def legs_for(stops: Sequence[Stop], fleet: Fleet) -> tuple[Leg, ...]:
+def legs_for(stops: Sequence[Stop], fleet: Fleet, start: Point | None = None) -> tuple[Leg, ...]:
     """Take off at the base, fly the stops in order at cruise altitude, return, land.
 
-    A route with no stops is a vehicle that stays on the ground: no legs at all.
+    A route with no stops is a vehicle that stays on the ground: no legs at all. With
+    ``start``, the vehicle is already in the air there (a re-plan in flight): it goes
+    straight up or down to the cruise altitude and on, and always returns and lands.
     """
-    if not stops:
-        return ()
     h = fleet.cruise_alt_m
-    legs: list[Leg] = [Leg(LegKind.TAKEOFF, (0.0, 0.0, 0.0), (0.0, 0.0, h))]
-    here: Point = (0.0, 0.0, h)
+    legs: list[Leg] = []
+    if start is None:
+        if not stops:
+            return ()
+        legs.append(Leg(LegKind.TAKEOFF, (0.0, 0.0, 0.0), (0.0, 0.0, h)))
+    elif abs(start[2] - h) > _SAME_M:
+        legs.append(Leg(LegKind.CLIMB, start, (start[0], start[1], h)))
+    here: Point = (0.0, 0.0, h) if start is None else (start[0], start[1], h)
     for stop in stops:
         top: Point = (stop.east_m, stop.north_m, h)
         if math.dist(here, top) > _SAME_M:

@@ -398,20 +398,31 @@ def best_touching_points(
 
 
 def optimise_touching_points(
-    centres_m: FloatArray, r_m: float, depot_m: FloatArray, start_m: FloatArray | None = None
+    centres_m: FloatArray,
+    r_m: float,
+    depot_m: FloatArray,
+    start_m: FloatArray | None = None,
+    end_m: FloatArray | None = None,
 ) -> FloatArray:
-    """Touching points for disks visited in the given row order, by alternating sweeps."""
+    """Touching points for disks visited in the given row order, by alternating sweeps: a
+    tour from ``depot_m`` and back, or with ``end_m`` a path from ``depot_m`` to ``end_m``."""
     n = len(centres_m)
+    last = depot_m if end_m is None else end_m
     pts = centres_m.copy() if start_m is None else start_m.copy()
-    length = tour_length(pts, depot_m)
+
+    def length_of(points: FloatArray) -> float:
+        path = np.vstack([depot_m, points, last])
+        return float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+
+    length = length_of(pts)
     for _ in range(200):
         for parity in (0, 1):
             idx = np.arange(parity, n, 2)
             if len(idx) == 0:
                 continue
-            ext = np.vstack([depot_m, pts, depot_m])
+            ext = np.vstack([depot_m, pts, last])
             pts[idx] = best_touching_points(ext[idx], ext[idx + 2], centres_m[idx], r_m)
-        new = tour_length(pts, depot_m)
+        new = length_of(pts)
         if length - new <= 1e-10 * max(length, 1.0):
             break
         length = new

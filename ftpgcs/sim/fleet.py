@@ -19,6 +19,7 @@ from types import FrameType
 from typing import Any
 
 from ftpgcs.errors import FtpgcsError, InputError
+from ftpgcs.link.signing import SigningKey, signing_key_option
 from ftpgcs.sim.kinematics import Flavour, FlightParams
 from ftpgcs.sim.vehicle import SimVehicle, mavsdk_url
 
@@ -82,9 +83,11 @@ class SimFleet:
         loss: float = 0.0,
         seed: int = 0,
         mute_after_s: float | None = None,
+        mute_for_s: float | None = None,
         telemetry_hz: float = 4.0,
         ready_after_s: float = 0.0,
         params: FlightParams | None = None,
+        signing_key: SigningKey | None = None,
     ) -> None:
         links = fleet_urls(vehicles, urls, free_ports)
         self.vehicles = [
@@ -97,9 +100,11 @@ class SimFleet:
                 loss=loss,
                 seed=seed,
                 mute_after_s=mute_after_s,
+                mute_for_s=mute_for_s,
                 telemetry_hz=telemetry_hz,
                 ready_after_s=ready_after_s,
                 params=params,
+                signing_key=signing_key,
             )
             for k, url in enumerate(links, start=1)
         ]
@@ -180,6 +185,12 @@ def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="every vehicle falls silent after S simulated seconds (it flies on)",
     )
+    parser.add_argument(
+        "--mute-for",
+        type=float,
+        metavar="S",
+        help="with --mute-after: the vehicles are heard again after S simulated seconds",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the --loss draws")
     parser.add_argument(
         "--telemetry-hz",
@@ -187,6 +198,12 @@ def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
         default=4.0,
         metavar="HZ",
         help="GLOBAL_POSITION_INT rate in simulated time (default 4)",
+    )
+    parser.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="require MAVLink 2 signing with the key in FILE (64 hex digits, mode 600), as "
+        "ArduPilot does once a key is set: unsigned and wrongly signed messages are ignored",
     )
 
 
@@ -203,8 +220,10 @@ def run_sim(args: argparse.Namespace, stop: threading.Event | None = None) -> in
       --firmware F          ardupilot (default) or px4: protocol and flight behaviour
       --loss P              drop each message, both ways, with probability P (default 0)
       --mute-after S        every vehicle goes silent after S simulated seconds
+      --mute-for S          ... for S simulated seconds, then is heard again
       --seed N              seed of the --loss draws (default 0)
       --telemetry-hz HZ     GLOBAL_POSITION_INT per simulated second (default 4)
+      --signing-key FILE    require MAVLink 2 signing with this key; sign what is sent
 
     ``stop``: an event that ends the run (for tests); otherwise SIGINT or SIGTERM does.
     """
@@ -213,6 +232,9 @@ def run_sim(args: argparse.Namespace, stop: threading.Event | None = None) -> in
         raise InputError(f"--speedup must be > 0, got {args.speedup}")
     if not 0.0 <= args.loss <= 1.0:
         raise InputError(f"--loss must be in [0, 1], got {args.loss}")
+    mute_for = getattr(args, "mute_for", None)
+    if mute_for is not None and (getattr(args, "mute_after", None) is None or not mute_for >= 0):
+        raise InputError(f"--mute-for {mute_for:g}: needs --mute-after, and S >= 0")
     fleet = SimFleet(
         args.vehicles,
         home,
@@ -222,7 +244,9 @@ def run_sim(args: argparse.Namespace, stop: threading.Event | None = None) -> in
         loss=args.loss,
         seed=args.seed,
         mute_after_s=getattr(args, "mute_after", None),
+        mute_for_s=mute_for,
         telemetry_hz=getattr(args, "telemetry_hz", 4.0),
+        signing_key=signing_key_option(getattr(args, "signing_key", None)),
     )
     done = stop or threading.Event()
     previous: list[tuple[signal.Signals, Any]] = []
@@ -241,6 +265,9 @@ def run_sim(args: argparse.Namespace, stop: threading.Event | None = None) -> in
                     f"(ground station: {v.gcs_url})",
                     flush=True,
                 )
+            if fleet.vehicles[0].signing_key is not None:
+                key = fleet.vehicles[0].signing_key
+                print(f"MAVLink 2 signing required (key {key.fingerprint})", flush=True)
             print(f"speed-up {args.speedup:g}; Ctrl-C to stop", flush=True)
             while not done.wait(0.5):
                 for v in fleet.vehicles:

@@ -18,6 +18,7 @@ import select
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 # The loop wakes at least this often, so that stop() returns promptly.
@@ -28,6 +29,9 @@ _MAX_HOLD_S = 0.1
 
 Probability = float | tuple[float, float]
 """One probability for both directions, or (to the vehicle, to the ground station)."""
+
+Intercept = Callable[[str, bytes], bool]
+"""intercept(direction, datagram) -> False to drop it; direction "to_vehicle" or "to_gcs"."""
 
 
 def _pair(name: str, p: Probability) -> tuple[float, float]:
@@ -90,7 +94,9 @@ class UdpRelay:
 
     ``drop``, ``duplicate`` and ``reorder`` are probabilities per datagram, the same both ways
     or a pair (to the vehicle, to the ground station); ``delay_s`` delays every datagram.
-    ``listen_port=0`` binds a free port: read ``listen_port`` after ``start()``.
+    ``intercept`` sees every datagram first and drops those it returns False for (a test that
+    loses one chosen message). ``listen_port=0`` binds a free port: read ``listen_port`` after
+    ``start()``. ``set_faults`` changes the probabilities while it runs.
     """
 
     def __init__(
@@ -104,6 +110,7 @@ class UdpRelay:
         delay_s: float = 0.0,
         seed: int = 0,
         host: str = "127.0.0.1",
+        intercept: Intercept | None = None,
     ) -> None:
         try:
             loopback = ipaddress.ip_address(host).is_loopback
@@ -117,6 +124,7 @@ class UdpRelay:
         self.listen_port = listen_port
         self.target_port = target_port
         self.delay_s = delay_s
+        self.intercept = intercept
         self._family = socket.AF_INET6 if ":" in host else socket.AF_INET
         drops, dups, reorders = (
             _pair("drop", drop),
@@ -134,6 +142,19 @@ class UdpRelay:
         self._thread: threading.Thread | None = None
         self._gcs_side: socket.socket | None = None
         self._vehicle_side: socket.socket | None = None
+
+    def set_faults(
+        self, *, drop: Probability = 0.0, duplicate: Probability = 0.0, reorder: Probability = 0.0
+    ) -> None:
+        """New fault probabilities from the next datagram on (0, 0, 0: a clean link)."""
+        drops, dups, reorders = (
+            _pair("drop", drop),
+            _pair("duplicate", duplicate),
+            _pair("reorder", reorder),
+        )
+        with self._lock:
+            for k, way in enumerate((self._up, self._down)):
+                way.drop, way.duplicate, way.reorder = drops[k], dups[k], reorders[k]
 
     @property
     def stats(self) -> RelayStats:
@@ -201,12 +222,22 @@ class UdpRelay:
                     continue
                 if sock is gcs_side:
                     self._gcs_addr = source
-                    self._pass(self._up, data, vehicle_side, target)
-                elif self._gcs_addr is not None:  # no ground station yet: nowhere to send
+                    if self._wanted("to_vehicle", data):
+                        self._pass(self._up, data, vehicle_side, target)
+                elif self._gcs_addr is not None and self._wanted("to_gcs", data):
+                    # (no ground station yet: nowhere to send)
                     self._pass(self._down, data, gcs_side, self._gcs_addr)
             for way in (self._up, self._down):
                 self._release(way, older_than_s=_MAX_HOLD_S)
             self._send_due()
+
+    def _wanted(self, direction: str, data: bytes) -> bool:
+        if self.intercept is None:
+            return True
+        try:
+            return self.intercept(direction, data)
+        except Exception:  # a broken hook must not stop the relay: the datagram passes
+            return True
 
     def _pass(self, way: _Direction, data: bytes, sock: socket.socket, to: tuple[str, int]) -> None:
         # Always draw all three, so each datagram consumes the same randomness whatever happens.

@@ -44,9 +44,17 @@ once when the landed state changes), MISSION_CURRENT and HOME_POSITION; on event
 MISSION_ITEM_REACHED with MISSION_CURRENT, COMMAND_ACK and STATUSTEXT; and on the wall
 clock, as MAVSDK does by itself, AUTOPILOT_VERSION (about 1 Hz) and an occasional PING.
 
+Signing (``signing_key``): MAVSDK has no MAVLink 2 signing, and its interceptors see decoded
+messages, not signatures. So a signing vehicle runs MAVSDK on a ``raw://`` connection and owns
+its UDP port (``_SigningGate``): what comes in is checked with pymavlink against the key and
+passed on to MAVSDK with the signature taken off, what MAVSDK sends goes out signed. As on
+ArduPilot's SERIAL1 and up, unsigned and wrongly signed messages are ignored (RADIO_STATUS and
+RADIO excepted) and counted (``signing_ignored``), and a signed SETUP_SIGNING replaces the key.
+
 Faults: ``loss`` drops each datagram's message with that probability in both directions
 (in the interceptors: the simulator's own receive and send path); ``mute()`` (or
-``mute_after_s``) makes the vehicle go silent and deaf while it flies on; ``reboot()``
+``mute_after_s``, for ``mute_for_s`` if given) makes the vehicle go silent and deaf while it
+flies on, ``unmute()`` brings it back; ``reboot()``
 closes the link, forgets the mission, and comes back ``delay_s`` later with home where it
 stands. Simulated time runs ``speedup`` times faster than the wall clock, for every timer.
 """
@@ -55,9 +63,13 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import hashlib
 import json
 import math
 import random
+import select
+import socket
+import struct
 import threading
 import time
 from collections import deque
@@ -67,6 +79,7 @@ from enum import IntEnum
 from typing import Any
 
 from ftpgcs.errors import InputError
+from ftpgcs.link.signing import SigningKey, signing_timestamp
 from ftpgcs.sim.kinematics import (
     Behaviour,
     Copter,
@@ -103,6 +116,8 @@ CMD_DO_CHANGE_SPEED = 178
 CMD_PREFLIGHT_REBOOT_SHUTDOWN = 246
 CMD_MISSION_START = 300
 CMD_SET_MESSAGE_INTERVAL = 511
+MAV_MISSION_UNSUPPORTED = 3
+_TRANSFER_STARTS = (b"MISSION_COUNT", b"MISSION_REQUEST_LIST")
 
 MISSION_STATE_NO_MISSION = 1
 MISSION_STATE_NOT_STARTED = 2
@@ -277,6 +292,164 @@ def _c_library() -> Any:
     return lib
 
 
+_IFLAG_SIGNED = 0x01
+_SIGNATURE_LEN = 13
+_UNSIGNED_ACCEPTED = frozenset({109, 166})  # RADIO_STATUS, RADIO: ArduPilot takes them unsigned
+_crc_extras: dict[int, int] = {}
+
+
+def _crc_extra(frame: bytes) -> int | None:
+    """The CRC_EXTRA of a MAVLink 2 frame's message id: pymavlink's, or found from its CRC."""
+    msgid = frame[7] | frame[8] << 8 | frame[9] << 16
+    if msgid not in _crc_extras:
+        from pymavlink.dialects.v20 import ardupilotmega as dialect
+
+        known = dialect.mavlink_map.get(msgid)
+        if known is not None:
+            _crc_extras[msgid] = int(known.crc_extra)
+        else:  # an id pymavlink does not know: the one extra byte that gives the frame's CRC
+            (crc,) = struct.unpack("<H", frame[-2:])
+            for extra in range(256):
+                check = dialect.x25crc(frame[1:-2])
+                check.accumulate(bytes([extra]))
+                if check.crc == crc:
+                    _crc_extras[msgid] = extra
+                    break
+    return _crc_extras.get(msgid)
+
+
+def _with_flags(frame: bytes, signed: bool) -> bytes | None:
+    """An unsigned MAVLink 2 frame with the signed flag set or cleared and its CRC redone."""
+    from pymavlink.dialects.v20 import ardupilotmega as dialect
+
+    extra = _crc_extra(frame)
+    if extra is None:
+        return None
+    buf = bytearray(frame)
+    buf[2] = (buf[2] | _IFLAG_SIGNED) if signed else (buf[2] & ~_IFLAG_SIGNED)
+    check = dialect.x25crc(buf[1:-2])
+    check.accumulate(bytes([extra]))
+    buf[-2:] = struct.pack("<H", check.crc)
+    return bytes(buf)
+
+
+class _SigningGate:
+    """A signing vehicle's UDP port, between the ground station and MAVSDK's raw connection."""
+
+    LINK_ID = 1  # ArduPilot signs with its channel number; ours is its SERIAL1
+
+    def __init__(self, vehicle: SimVehicle, mavsdk: Any) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as dialect
+
+        self._vehicle = vehicle
+        self._mavsdk = mavsdk
+        scheme, _, rest = vehicle.url.partition("://")
+        host, _, port = rest.rpartition(":")
+        self._sock = socket.socket(
+            socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_DGRAM
+        )
+        self._peer: tuple[str, int] | None = None
+        self._listening = scheme == "udpin"
+        if self._listening:
+            self._sock.bind((host, int(port)))
+        else:
+            self._peer = (host, int(port))
+        self._lock = threading.Lock()
+        self._unverified = False
+        self._parser = dialect.MAVLink(None)
+        self._parser.robust_parsing = True
+        self._parser.signing.allow_unsigned_callback = self._unsigned
+        # Now, not the boot's: after a reboot our timestamps must still go up.
+        self._parser.signing.timestamp = signing_timestamp()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(
+            target=self._receive, name=f"sim-signing-{vehicle.sysid}", daemon=True
+        )
+
+    def start(self) -> None:
+        self._mavsdk.subscribe_raw_bytes_to_be_sent(self._send)
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+        self._sock.close()
+
+    def _unsigned(self, _mav: object, msgid: int) -> bool:
+        self._unverified = msgid not in _UNSIGNED_ACCEPTED
+        return not self._unverified
+
+    def _keyed(self) -> None:
+        """Our parser checks against the vehicle's key of the moment (SETUP_SIGNING moves it)."""
+        key = self._vehicle.signing_key
+        signing = self._parser.signing
+        if key is not None and signing.secret_key != key.secret:
+            signing.secret_key = key.secret
+            signing.link_id = self.LINK_ID
+            signing.timestamp = max(signing.timestamp, self._vehicle._signing_timestamp)
+
+    def _send(self, frame: bytes) -> None:
+        """MAVSDK's outgoing frame, signed (MAVSDK's I/O thread)."""
+        peer = self._peer
+        if peer is None or len(frame) < 12 or frame[0] != 0xFD:
+            return  # nobody to send to yet; MAVSDK speaks MAVLink 2 only
+        with self._lock:
+            self._keyed()
+            signing = self._parser.signing
+            buf = _with_flags(frame, signed=True)
+            if buf is None or signing.secret_key is None:
+                return
+            buf += struct.pack("<BQ", signing.link_id, signing.timestamp)[:7]
+            signing.timestamp += 1
+            buf += hashlib.sha256(signing.secret_key + buf).digest()[:6]
+        with contextlib.suppress(OSError):
+            self._sock.sendto(buf, peer)
+
+    def _receive(self) -> None:
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([self._sock], [], [], 0.1)
+                if not ready:
+                    continue
+                data, source = self._sock.recvfrom(65536)
+            except OSError:
+                return
+            if self._listening:
+                self._peer = source  # as MAVSDK's udpin does: answer where it came from
+            for frame in self._verified(data):
+                self._mavsdk.pass_received_raw_bytes(frame)
+
+    def _verified(self, data: bytes) -> list[bytes]:
+        """The frames of a datagram that pass the signature check, as MAVSDK takes them."""
+        frames: list[bytes] = []
+        with self._lock:
+            self._keyed()
+            for message in self._parser.parse_buffer(data) or []:
+                unverified, self._unverified = self._unverified, False
+                kind = message.get_type()
+                if kind == "BAD_DATA":
+                    if unverified:
+                        self._vehicle.signing_ignored += 1
+                    continue
+                if kind.startswith("UNKNOWN"):
+                    continue  # pymavlink does not check these: unverified
+                if kind == "SETUP_SIGNING":
+                    if message.target_system in (0, self._vehicle.sysid):
+                        self._vehicle._install_key(
+                            bytes(message.secret_key), message.initial_timestamp
+                        )
+                    continue
+                raw = bytes(message.get_msgbuf())
+                if message.get_signed():
+                    stripped = _with_flags(raw[:-_SIGNATURE_LEN], signed=False)
+                    if stripped is None:
+                        continue
+                    raw = stripped
+                frames.append(raw)
+        return frames
+
+
 class _Link:
     """One MAVSDK autopilot instance with its plugins, subscriptions and interceptors."""
 
@@ -296,10 +469,15 @@ class _Link:
         config.destroy()
         self._out_handle: Any = None
         self._in_handle: Any = None
+        self._gate: _SigningGate | None = None
         try:
-            result = self.mavsdk.add_any_connection(vehicle.url)
+            if vehicle.signing_key is not None:
+                self._gate = _SigningGate(vehicle, self.mavsdk)
+            result = self.mavsdk.add_any_connection("raw://" if self._gate else vehicle.url)
             if result != ConnectionResult.SUCCESS:
                 raise InputError(f"simulated vehicle {vehicle.sysid}: {vehicle.url}: {result.name}")
+            if self._gate is not None:
+                self._gate.start()
             # Keep the ctypes trampolines referenced for as long as they are subscribed.
             self._out_cb = InterceptJsonCallback(vehicle._outgoing)
             self._in_cb = InterceptJsonCallback(vehicle._incoming)
@@ -341,6 +519,8 @@ class _Link:
             )
 
     def close(self) -> None:
+        if self._gate is not None:
+            self._gate.close()
         handle = self.mavsdk._handle
         if handle:
             if self._out_handle is not None:
@@ -351,10 +531,20 @@ class _Link:
         self.mavsdk.destroy()
 
 
+_QUIETED = threading.Lock()
+_quieted = False
+
+
 def _quiet_mavsdk() -> None:
+    """Silence MAVSDK's console log, once per process: subscribing again frees the callback
+    before, which other vehicles' MAVSDK threads may be calling just then (a segfault)."""
+    global _quieted
     from mavsdk import log_subscribe
 
-    log_subscribe(lambda *args: True)  # MAVSDK logs every connection to the console otherwise
+    with _QUIETED:
+        if not _quieted:
+            log_subscribe(lambda *args: True)  # it logs every connection to the console
+            _quieted = True
 
 
 # --- the vehicle -------------------------------------------------------------------------------
@@ -380,10 +570,12 @@ class SimVehicle:
         loss: float = 0.0,
         seed: int | None = None,
         mute_after_s: float | None = None,
+        mute_for_s: float | None = None,
         telemetry_hz: float = 4.0,
         ready_after_s: float = 0.0,
         params: FlightParams | None = None,
         quiet: bool = True,
+        signing_key: SigningKey | None = None,
     ) -> None:
         if not 1 <= sysid <= 255:
             raise InputError(f"simulated vehicle: sysid must be in 1..255, got {sysid}")
@@ -405,10 +597,19 @@ class SimVehicle:
         self.speedup = float(speedup)
         self.loss = float(loss)
         self.mute_after_s = mute_after_s
+        self.lose_in_flight_s: float | None = None
+        """Silent for good this many simulated seconds after it armed (None: never)."""
+        self._armed_at_s: float | None = None
+        self.mute_for_s = mute_for_s
         self.telemetry_hz = float(telemetry_hz)
         self.ready_after_s = ready_after_s
         self.params = params or FlightParams.for_flavour(self.firmware)
         self.quiet = quiet
+        self.signing_key = signing_key
+        """The MAVLink 2 key it requires and signs with (None: it neither signs nor checks)."""
+        self._signing_timestamp = signing_timestamp()
+        self.signing_ignored = 0
+        """Messages ignored as unsigned or not signed with the key (replays included)."""
         self._rng = random.Random(f"sim-loss:{sysid}:{seed}")
         self._own_commands = {
             CMD_MISSION_START,
@@ -433,7 +634,11 @@ class SimVehicle:
         self.boots = 0
         self._takeoff_alt_m = math.nan
         self._suppress_home_reached = 0
-        self._expected_current: deque[int] = deque()
+        # Items a ground station asked to make current (MISSION_SET_CURRENT), as the receive
+        # interceptor saw them: MAVSDK's current-item callback also fires for its own
+        # bookkeeping (its count of completed items, its reset after an upload), which can
+        # lag behind the flight and must not move it, least of all after an upload in flight.
+        self._chosen: deque[int] = deque(maxlen=16)
         self._reached: list[int] = []
         self._action_state: tuple[bool, bool, bool] | None = None
         self._battery_used_s = 0.0
@@ -451,7 +656,7 @@ class SimVehicle:
             int(CopterMode.STABILIZE) if self.firmware is Flavour.ARDUPILOT else int(Px4Mode.HOLD)
         )
         self._reached = []
-        self._expected_current.clear()
+        self._chosen.clear()
         self._suppress_home_reached = 0
         self._action_state = None
         self._mission_count = 0
@@ -502,6 +707,12 @@ class SimVehicle:
         seconds the vehicle is back, on the ground and disarmed, with home where it stood."""
         with self._lock:
             self._reboot_delay_s = max(0.0, delay_s)
+
+    def _install_key(self, secret: bytes, initial_timestamp: int) -> None:
+        """SETUP_SIGNING (signed with the current key: the gate checked it); kept over reboots."""
+        if any(secret):
+            self.signing_key = SigningKey(secret, "SETUP_SIGNING")
+            self._signing_timestamp = max(self._signing_timestamp, int(initial_timestamp))
 
     # -- clocks -----------------------------------------------------------------------------
 
@@ -577,8 +788,21 @@ class SimVehicle:
                 next_pos = next_slow = 0.0
                 last_landed = self._copter.landed_state
                 continue
+            if self.lose_in_flight_s is not None:
+                # Lost for good this long after it armed (``ftpgcs demo --lose-vehicle``).
+                if self._armed_at_s is None and self._copter.armed:
+                    self._armed_at_s = self._sim_now()
+                if (
+                    self._armed_at_s is not None
+                    and self._sim_now() - self._armed_at_s >= self.lose_in_flight_s
+                ):
+                    self._muted = True
             if self.mute_after_s is not None and self._sim_now() >= self.mute_after_s:
-                self._muted = True
+                # The window mutes once: after it, mute() and unmute() rule again.
+                quiet_s = math.inf if self.mute_for_s is None else self.mute_for_s
+                self._muted = self._sim_now() < self.mute_after_s + quiet_s
+                if not self._muted:
+                    self.mute_after_s = None
             actions: list[Callable[[], None]] = []
             with self._lock:
                 copter = self._copter
@@ -646,15 +870,12 @@ class SimVehicle:
     def _on_event(self, event: Event, actions: list[Callable[[], None]]) -> None:
         """Turn a flight event into what the autopilot sends (called with the lock held)."""
         kind = event.kind
-        n = len(self._copter.mission)
         if kind is EventKind.SKIPPED:
             self._suppress_home_reached += 1
-            self._expected_current.append(min(1, max(n - 1, 0)))
             actions.append(self._complete_item)
         elif kind is EventKind.REACHED:
             assert event.seq is not None
             self._reached.append(event.seq)
-            self._expected_current.append(min(event.seq + 1, max(n - 1, 0)))
             actions.append(self._complete_item)
         elif kind is EventKind.ARRIVED:
             seq = event.seq
@@ -897,6 +1118,29 @@ class SimVehicle:
             if self.loss > 0.0 and self._rng.random() < self.loss:
                 return 0
             name = message.message_name
+            mission_type = (
+                int(json.loads(message.fields_json).get("mission_type", 0))
+                if name in _TRANSFER_STARTS
+                else 0
+            )
+            if mission_type != 0:
+                # MAVSDK's mission server takes any MISSION_COUNT for a mission upload: a
+                # fence would replace the mission. Answer as an autopilot without a fence
+                # store does (off this I/O thread, which must not send).
+                ack = {
+                    "target_system": message.system_id,
+                    "target_component": message.component_id,
+                    "type": MAV_MISSION_UNSUPPORTED,
+                    "mission_type": mission_type,
+                    "opaque_id": 0,
+                }
+                target = (message.system_id, message.component_id)
+                threading.Thread(
+                    target=self._send, args=("MISSION_ACK", ack, target), daemon=True
+                ).start()
+                return 0
+            if name == b"MISSION_SET_CURRENT":
+                self._chosen.append(int(json.loads(message.fields_json).get("seq", -1)))
             if name in (b"COMMAND_LONG", b"COMMAND_INT"):
                 fields = json.loads(message.fields_json)
                 if int(fields.get("command", -1)) == CMD_SET_MESSAGE_INTERVAL:
@@ -940,22 +1184,16 @@ class SimVehicle:
             self._copter.set_mission(items)
             self._mission_count = len(items)
             self._reached = []
-            self._expected_current.clear()
 
     def _on_current_item(self, item: Any, _user_data: Any) -> None:
         seq = int(item.seq)
         with self._lock:
-            expected = self._expected_current
-            if seq in expected:
-                while expected and expected.popleft() != seq:
-                    pass
-                return
+            if seq not in self._chosen:
+                return  # MAVSDK's own bookkeeping, not a ground station's choice
+            self._chosen.remove(seq)
             copter = self._copter
-            if seq == copter.current_seq:
-                return
-            if copter.mission_finished and seq == len(copter.mission) - 1:
-                return  # MAVSDK's callback after the last item, not a choice
-            copter.set_current(seq)  # the ground station chose it
+            if seq != copter.current_seq:
+                copter.set_current(seq)  # the ground station chose it
 
     def _on_clear_all(self, _clear_type: Any, _user_data: Any) -> None:
         with self._lock:

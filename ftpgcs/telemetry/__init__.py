@@ -3,6 +3,7 @@
 from ftpgcs.autopilots import mode_name
 from ftpgcs.telemetry.state import (
     DataTally,
+    LinkGap,
     Phase,
     PlannedFleet,
     PlannedVehicle,
@@ -16,6 +17,7 @@ from ftpgcs.telemetry.state import (
 
 __all__ = [
     "DataTally",
+    "LinkGap",
     "Phase",
     "PlannedFleet",
     "PlannedVehicle",

@@ -18,7 +18,13 @@ and for the whole fleet ``telemetry.tlog`` (every message heard on every link, t
 format: 8-byte big-endian microseconds since 1970, then the packet), ``summary.json`` (what
 ``run`` returns, written when it ends), and copies of the plan's ``plan.json``,
 ``scenario.toml`` and ``vehicle-K.waypoints``, so that ``ftpgcs report LOGDIR`` needs nothing
-else. Files are flushed every ``FLUSH_EVERY_S``: a Ctrl-C or a crash leaves what was heard.
+else. Files are written every ``FLUSH_EVERY_S``, in whole lines (records): a Ctrl-C, a crash
+or a SIGKILL leaves what was heard up to the last second.
+
+The directory is checked before take-off (``check_log_dir``: writable, and room for the
+flight). A write that fails in flight (a full disk) stops the logging, never the monitor: it
+says once what stopped being logged and when, follows the fleet to the ground on screen, and
+the summary says the log is incomplete; the exit status is that of the flight.
 """
 
 from __future__ import annotations
@@ -26,29 +32,35 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import errno
 import functools
 import json
 import math
+import os
 import shutil
+import struct
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from ftpgcs.errors import FtpgcsError, InputError, LinkError
 from ftpgcs.formats.plan_json import read_plan
 from ftpgcs.formats.waypoints import e7_text, read_waypoints
-from ftpgcs.link.connection import LinkUrl, TlogWriter
+from ftpgcs.link.connection import LinkUrl
 from ftpgcs.link.fleet import FleetLinks, VehicleTarget, fleet_targets, parse_sysids
+from ftpgcs.link.signing import signing_key_option
 from ftpgcs.link.transport import AUTOPILOT_COMPID, Clock, Message, MonotonicClock, encoder, mavlink
 from ftpgcs.mission import Firmware
 from ftpgcs.scenario import load_scenario
 from ftpgcs.telemetry.state import (
     HANDLED_TYPES,
     SILENT_S,
+    LinkGap,
     PlannedFleet,
     PlannedVehicle,
     VehicleSnapshot,
@@ -57,6 +69,9 @@ from ftpgcs.telemetry.state import (
     fleet_collected,
 )
 from ftpgcs.telemetry.view import LiveView, flown_text
+
+if TYPE_CHECKING:
+    from ftpgcs.telemetry.replanning import InFlightReplanner
 
 LOGGED_TYPES = HANDLED_TYPES | {"COMMAND_ACK", "MISSION_ACK", "HOME_POSITION"}
 CSV_COLUMNS = (
@@ -79,12 +94,20 @@ FLUSH_EVERY_S = 1.0
 TICK_S = 0.5
 GIVE_UP_SILENT_S = 60.0
 """``run`` stops waiting once every vehicle still to land has been silent (or never heard)
-this long: a vehicle that will not speak again cannot land in the log either."""
+this long: a vehicle that will not speak again cannot land in the log either. While another
+vehicle still flies, a lost one is waited for (it may come back), and the others followed."""
 LAND_LOG_GRACE_S = 3.0
 """Once a vehicle has landed and disarmed, how long ``run`` waits for a position that shows it
 on the ground, so that its CSV, and the report read from it, end there."""
 TIMEOUT_MARGIN_S = 300.0
 """The default timeout: twice the longest planned mission, plus this for starting up."""
+LOG_BYTES_PER_VEHICLE_S = 10_000
+"""Log space per vehicle and second of flight, generously: measured on our simulated copters,
+about 4 kB/s (jsonl 2.6, csv 0.5, tlog 0.5); an autopilot that streams more than we ask for
+fills the tlog faster."""
+LOG_RESERVE_BYTES = 5_000_000
+"""Room left over besides the flight's logs: summary.json, the report, and the disk's other
+writers."""
 
 # What the monitor asks each autopilot to send, as (message id, Hz). ArduPilot sends its
 # telemetry streams only at the rates a ground station asks for (or its SRn_ parameters
@@ -166,7 +189,71 @@ def default_log_dir(plan_dir: Path, wall_s: float | None = None) -> Path:
     return path
 
 
+def log_bytes_needed(vehicles: int, flight_s: float) -> int:
+    """The free space ``check_log_dir`` asks for: the logs of ``vehicles`` flying ``flight_s``
+    (the longest mission's time), plus a reserve.
+
+    >>> log_bytes_needed(2, 300.0)
+    11000000
+    """
+    return LOG_RESERVE_BYTES + math.ceil(LOG_BYTES_PER_VEHICLE_S * vehicles * max(0.0, flight_s))
+
+
+def _megabytes(n: int) -> str:
+    return f"{n / 1e6:.1f} MB"
+
+
+def check_log_dir(log_dir: Path, needed_bytes: int) -> None:
+    """Before take-off: ``log_dir`` (or the directory it will be made in) can be written and
+    has ``needed_bytes`` free; else InputError naming it, and saying how much is needed.
+
+    Nothing is left behind: the directory is not made here, and the probe file is removed.
+    """
+    where = log_dir
+    while not where.exists() and where.parent != where:
+        where = where.parent
+    if not where.is_dir():
+        raise InputError(f"--log {log_dir}: {where} exists and is not a directory")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".ftpgcs-probe-", dir=where)
+        try:
+            os.write(fd, bytes(4096))
+        finally:
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as error:
+        raise InputError(
+            f"--log {log_dir}: cannot write in {where}: {error.strerror or error}"
+        ) from None
+    free = shutil.disk_usage(where).free
+    if free < needed_bytes:
+        raise InputError(
+            f"--log {log_dir}: {_megabytes(free)} free on its disk, the flight's logs need "
+            f"about {_megabytes(needed_bytes)} ({LOG_BYTES_PER_VEHICLE_S // 1000} kB per vehicle "
+            f"and second of the longest mission, plus {_megabytes(LOG_RESERVE_BYTES)}): free "
+            "some space or give another --log"
+        )
+
+
+def check_plan_log_dir(log_dir: Path, plan: PlannedFleet) -> None:
+    """``check_log_dir`` with the room ``plan``'s flight needs."""
+    longest = max(
+        (max(v.planned_time_s, v.expected_time_s or 0.0) for v in plan.vehicles), default=0.0
+    )
+    flying = sum(1 for v in plan.vehicles if not v.empty)
+    check_log_dir(log_dir, log_bytes_needed(flying, longest))
+
+
 # --- Summary -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SilentGap:
+    """A vehicle's silence on the link, after which it was heard again."""
+
+    from_wall_s: float
+    """Unix time it was last heard before the silence."""
+    seconds: float
 
 
 @dataclass(frozen=True)
@@ -194,6 +281,38 @@ class VehicleSummary:
     expected_s: float | None = None
     """The expected flight time as the firmware flies it (plan.json expected_flight_time_s),
     which ``flown_s`` is compared with; None for a plan without it (then: ``planned_s``)."""
+    lost: bool = False
+    """Lost (silent longer than the monitor's threshold) when the monitor ended."""
+    gaps: tuple[SilentGap, ...] = ()
+    """Silences it came back from."""
+
+
+@dataclass(frozen=True)
+class LogFailure:
+    """The write that stopped the logs: nothing was logged after ``at_wall_s``."""
+
+    at_wall_s: float
+    at_s: float
+    """The monitor's clock then."""
+    file: str
+    error: str
+    disk_full: bool
+
+    @property
+    def what(self) -> str:
+        """'disk full at 12:03:41'."""
+        kind = "disk full" if self.disk_full else "a log write failed"
+        return f"{kind} at {clock_text(self.at_wall_s)}"
+
+    @property
+    def why(self) -> str:
+        """'vehicle-1.csv: No space left on device'."""
+        return f"{self.file}: {self.error}"
+
+
+def clock_text(wall_s: float) -> str:
+    """Local time of day, as a user reads it beside a clock."""
+    return time.strftime("%H:%M:%S", time.localtime(wall_s))
 
 
 @dataclass(frozen=True)
@@ -215,11 +334,28 @@ class MonitorSummary:
     elapsed_s: float
     errors: tuple[str, ...] = ()
     """Messages the monitor could not take (it carried on)."""
+    log_failure: LogFailure | None = None
+    """Why the logs stop early (None: they are complete)."""
+    unlogged_s: float = 0.0
+    """Seconds from the log failure to the monitor's end: heard but not logged."""
+    replanning: bool = False
+    """Whether vehicles out of the mission were re-planned for (``--replan``)."""
+    out: tuple[tuple[int, str], ...] = ()
+    """Vehicles declared out of the mission, and why; their data is not counted."""
+    replans: tuple[str, ...] = ()
+    """What each re-plan did, as said on screen."""
 
     @property
     def exit_code(self) -> int:
-        """0 when every vehicle that was to fly has landed; 130 on Ctrl-C; 3 otherwise."""
-        if self.all_landed:
+        """0 when every vehicle that was to fly has landed; 130 on Ctrl-C; 3 otherwise.
+
+        With re-planning, 0 needs every sensor's data on a vehicle landed at the base too
+        (the vehicles out of the mission need not land).
+
+        A log that stopped early (a full disk) does not change it: the status says how the
+        flight ended, which is what a user acts on; the summary says the log is incomplete.
+        """
+        if self.all_landed and not (self.replanning and self.missing):
             return 0
         if self.interrupted:
             return 130
@@ -231,7 +367,11 @@ def format_summary(summary: MonitorSummary) -> str:
     if summary.interrupted:
         ending = "interrupted"
     elif summary.all_landed:
-        ending = "every vehicle has landed"
+        ending = (
+            "every vehicle has landed"
+            if not summary.out
+            else "every vehicle still in the mission has landed"
+        )
     elif summary.timed_out:
         ending = "timed out"
     elif summary.gave_up:
@@ -239,8 +379,13 @@ def format_summary(summary: MonitorSummary) -> str:
     else:
         ending = "not every vehicle has landed"
     lines.append(f"monitor ended after {summary.elapsed_s:.0f} s: {ending}")
+    lines.extend(summary.replans)
+    out = dict(summary.out)
     for v in summary.vehicles:
         head = f"vehicle {v.vehicle} (sysid {v.sysid}): "
+        if v.vehicle in out:
+            lines.append(head + f"out of the mission ({out[v.vehicle]}); its data is lost with it")
+            continue
         if not v.counts:
             lines.append(head + "empty mission, not flown")
             continue
@@ -253,11 +398,15 @@ def format_summary(summary: MonitorSummary) -> str:
         state = "landed" if v.landed else f"not landed ({v.phase}, {v.mode or 'no mode'})"
         sensors = " ".join(v.sensors) if v.sensors else "none"
         silent = ""
-        if v.silent_s is not None and v.silent_s > SILENT_S and not v.landed:
-            silent = f", silent for {v.silent_s:.0f} s"
+        if v.lost and not v.landed:
+            silent = f", silent for {v.silent_s or 0.0:.0f} s: lost"
+        gaps = ""
+        if v.gaps:
+            each = ", ".join(f"{g.seconds:.0f} s from {clock_text(g.from_wall_s)}" for g in v.gaps)
+            gaps = f"; link lost and found again: {each}"
         lines.append(
             head + f"{state}{silent}; {times}; items {v.items_done}/{v.items_total} done"
-            f" ({v.reached} reported reached); sensors collected: {sensors}"
+            f" ({v.reached} reported reached); sensors collected: {sensors}{gaps}"
         )
     n = len(summary.sensor_ids)
     if summary.missing:
@@ -271,6 +420,11 @@ def format_summary(summary: MonitorSummary) -> str:
         which = ", ".join(str(k) for k in summary.silent)
         lines.append(f"silent or never heard, not landed: vehicle {which}")
     lines.extend(f"warning: {e}" for e in summary.errors)
+    if summary.log_failure is not None:
+        lines.append(
+            f"log incomplete: {summary.log_failure.what}, {summary.unlogged_s:.0f} s not logged "
+            f"({summary.log_failure.why})"
+        )
     lines.append(f"log: {summary.log_dir}")
     return "\n".join(lines)
 
@@ -288,6 +442,11 @@ def _json_value(value: Any) -> Any:
     return value
 
 
+def tlog_record(message: Message, wall_s: float) -> bytes:
+    """The standard .tlog record: 8-byte big-endian microseconds since 1970, then the packet."""
+    return struct.pack(">Q", int(wall_s * 1e6)) + bytes(message.get_msgbuf())
+
+
 def message_json(message: Message, wall_s: float, mono_s: float) -> str:
     fields = {k: _json_value(v) for k, v in message.to_dict().items() if k != "mavpackettype"}
     doc = {
@@ -301,10 +460,43 @@ def message_json(message: Message, wall_s: float, mono_s: float) -> str:
     return json.dumps(doc, allow_nan=False, separators=(",", ":"))
 
 
+class _LogFile:
+    """One log file, written only at ``flush`` and only in whole lines (tlog records).
+
+    What is written in between waits here, not in a file buffer that the OS would get cut
+    anywhere when it fills: a SIGKILL leaves complete lines up to the last flush. The file is
+    opened for each flush, so that a write error is one ``OSError`` out of ``flush``.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._pending: list[bytes] = []
+        path.write_bytes(b"")  # made (or emptied) now: a directory we cannot write fails here
+
+    def write(self, data: str | bytes) -> None:
+        """Queue one or more whole lines (``csv.writer`` hands over one row per call)."""
+        self._pending.append(data.encode("utf-8") if isinstance(data, str) else data)
+
+    def flush(self) -> None:
+        if not self._pending:
+            return
+        data = memoryview(b"".join(self._pending))
+        self._pending.clear()
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        try:
+            while data:
+                data = data[os.write(fd, data) :]
+        finally:
+            os.close(fd)
+
+    def drop(self) -> None:
+        self._pending.clear()
+
+
 @dataclass
 class _VehicleLog:
-    jsonl: TextIO
-    csv_file: TextIO
+    jsonl: _LogFile
+    csv_file: _LogFile
     csv: Any  # a csv.writer; the csv module's writer type is private
     last_row_state: tuple[bool, bool] | None = None
     """(armed, in_air) of the last CSV row written."""
@@ -344,14 +536,21 @@ class Monitor:
         self.silent_after_s = silent_after_s
         self.give_up_silent_s = give_up_silent_s
         self._t0 = self._clock.now()
+        self._wall0 = self._wall()
+        self.log_failure: LogFailure | None = None
+        self._failure_told = False
         self._lock = threading.Lock()
         self._closed = False
         self._links: FleetLinks | None = None
         self._requested: set[int] = set()
+        self.replanner: InFlightReplanner | None = None
+        self._out: dict[int, str] = {}
         self.errors: list[str] = []
         by_vehicle = {v.vehicle: v for v in plan.vehicles}
         self.states: dict[int, VehicleState] = {
-            t.vehicle: VehicleState(by_vehicle[t.vehicle], plan.problem, plan.frame, t.sysid)
+            t.vehicle: VehicleState(
+                by_vehicle[t.vehicle], plan.problem, plan.frame, t.sysid, silent_after_s
+            )
             for t in self.targets
         }
         self._route: dict[tuple[LinkUrl, int], VehicleState] = {
@@ -377,49 +576,69 @@ class Monitor:
                 for name in (*PLAN_FILES, *(f"vehicle-{k}.waypoints" for k in self.states)):
                     if (plan_dir / name).is_file():
                         shutil.copyfile(plan_dir / name, log_dir / name)
-            self._tlog = TlogWriter(log_dir / "telemetry.tlog")
+            self._tlog = _LogFile(log_dir / "telemetry.tlog")
             self._logs: dict[int, _VehicleLog] = {}
             self._landed_at: dict[int, float] = {}
             for k in self.states:
-                jsonl = (log_dir / f"vehicle-{k}.jsonl").open("w", encoding="utf-8")
-                csv_file = (log_dir / f"vehicle-{k}.csv").open("w", encoding="utf-8", newline="")
+                jsonl = _LogFile(log_dir / f"vehicle-{k}.jsonl")
+                csv_file = _LogFile(log_dir / f"vehicle-{k}.csv")
                 writer = csv.writer(csv_file, lineterminator="\n")
                 writer.writerow(CSV_COLUMNS)
+                csv_file.flush()
                 self._logs[k] = _VehicleLog(jsonl, csv_file, writer)
         except OSError as error:
             raise InputError(f"--log {log_dir}: cannot write: {error}") from None
+
+    def _files(self) -> list[_LogFile]:
+        return [self._tlog, *(f for log in self._logs.values() for f in (log.jsonl, log.csv_file))]
 
     def flush(self) -> None:
         with self._lock:
             self._flush_locked()
 
     def _flush_locked(self) -> None:
-        if self._closed:
+        if self._closed or self.log_failure is not None:
             return
-        self._tlog.flush()
-        for log in self._logs.values():
-            log.jsonl.flush()
-            log.csv_file.flush()
+        for file in self._files():
+            try:
+                file.flush()
+            except OSError as error:
+                self._stop_logging(file, error)
+                return
         self._last_flush = self.now()
+
+    def _stop_logging(self, file: _LogFile, error: OSError) -> None:
+        """Every log stops at the first failed write. On a full disk the others fail at their
+        next write anyway; logs that all end at one moment say plainly what they hold."""
+        self.log_failure = LogFailure(
+            at_wall_s=self._wall(),
+            at_s=self.now(),
+            file=file.path.name,
+            error=error.strerror or str(error),
+            disk_full=error.errno in (errno.ENOSPC, errno.EDQUOT),
+        )
+        for other in self._files():
+            other.drop()
+
+    def _log_landing_rows(self) -> None:
+        # The disarm that ends a flight may be the last thing heard, with no position after
+        # it: a last row at the last position keeps it in the CSV (and the report).
+        wall_s, now_s = self._wall(), self.now()
+        for vehicle, log in self._logs.items():
+            state = self.states[vehicle]
+            current = (state.armed, state.in_air)
+            if state.position is not None and log.last_row_state not in (None, current):
+                log.csv.writerow(_csv_row(state, wall_s, now_s))
+                log.last_row_state = current
 
     def close(self) -> None:
         with self._lock:
             if self._closed:
                 return
-            # The disarm that ends a flight may be the last thing heard, with no position
-            # after it: a last row at the last position keeps it in the CSV (and the report).
-            wall_s, now_s = self._wall(), self.now()
-            for vehicle, log in self._logs.items():
-                state = self.states[vehicle]
-                current = (state.armed, state.in_air)
-                if state.position is not None and log.last_row_state not in (None, current):
-                    log.csv.writerow(_csv_row(state, wall_s, now_s))
+            if self.log_failure is None:
+                self._log_landing_rows()
             self._flush_locked()
             self._closed = True
-            self._tlog.close()
-            for log in self._logs.values():
-                log.jsonl.close()
-                log.csv_file.close()
 
     # -- messages -------------------------------------------------------------------------
 
@@ -451,8 +670,9 @@ class Monitor:
                 return
             now_s = self.now()
             wall_s = self._wall()
-            if kind != "BAD_DATA":
-                self._tlog.write(message, wall_s)
+            logging = self.log_failure is None
+            if kind != "BAD_DATA" and logging:
+                self._tlog.write(tlog_record(message, wall_s))
             if kind == "BAD_DATA" or message.get_srcComponent() != AUTOPILOT_COMPID:
                 return
             sysid = message.get_srcSystem()
@@ -461,6 +681,8 @@ class Monitor:
                 return
             before = state.position
             state.handle(message, now_s)
+            if not logging:
+                return
             log = self._logs[state.vehicle]
             if kind in LOGGED_TYPES:
                 log.jsonl.write(message_json(message, wall_s, now_s) + "\n")
@@ -493,7 +715,7 @@ class Monitor:
             now_s = self.now()
             done = True
             for vehicle, state in self.states.items():
-                if state.planned.empty:
+                if state.planned.empty or vehicle in self._out:
                     continue
                 if not state.landed_and_disarmed:
                     self._landed_at.pop(vehicle, None)
@@ -510,7 +732,9 @@ class Monitor:
         with self._lock:
             now_s = self.now()
             waiting = [
-                s for s in self.states.values() if not s.planned.empty and not s.landed_and_disarmed
+                s
+                for v, s in self.states.items()
+                if not s.planned.empty and not s.landed_and_disarmed and v not in self._out
             ]
             if not waiting:
                 return False
@@ -519,6 +743,17 @@ class Monitor:
                 > self.give_up_silent_s
                 for s in waiting
             )
+
+    def set_out(self, out: dict[int, str]) -> None:
+        """Vehicles out of the mission (the re-planner's word): not waited for, data not
+        counted."""
+        with self._lock:
+            self._out = dict(out)
+
+    def replace_mission(self, vehicle: int, planned: PlannedVehicle) -> None:
+        """A new mission, uploaded in flight, for ``vehicle`` to be followed on."""
+        with self._lock:
+            self.states[vehicle].new_mission(planned)
 
     def _request_streams(self, targets: Sequence[VehicleTarget]) -> None:
         if self._links is None:
@@ -553,11 +788,17 @@ class Monitor:
         cleanly, with everything logged so far on disk and the summary marked interrupted.
         """
         live = LiveView(self.out, self.plan) if view else None
+        if self.replanner is not None:
+            self.replanner.say = live.notice if live is not None else self._say
         started = self.now()
         timed_out = interrupted = gave_up = False
         try:
             while True:
                 done = self.poll()
+                if self.replanner is not None:
+                    self.replanner.tick(self)
+                    done = self.all_landed()
+                self._tell_log_failure(live)
                 if live is not None:
                     live.update(self.snapshots(), self.now())
                 if done:
@@ -572,18 +813,41 @@ class Monitor:
         except KeyboardInterrupt:
             interrupted = True
         summary = self.finish(timed_out=timed_out, interrupted=interrupted, gave_up=gave_up)
+        self._tell_log_failure(live)
         if live is not None:
             live.close(self.snapshots(), self.now())
         print(format_summary(summary), file=self.out, flush=True)
         return summary
 
+    def _say(self, text: str) -> None:
+        print(text, file=self.out, flush=True)
+
+    def _tell_log_failure(self, live: LiveView | None) -> None:
+        """Once, as soon as the loop sees it: what stopped being logged, and from when."""
+        failure = self.log_failure
+        if failure is None or self._failure_told:
+            return
+        self._failure_told = True
+        text = (
+            f"warning: logging stopped: {failure.what} ({failure.why}); nothing is logged "
+            f"from then on in {self.log_dir}/; the fleet is still followed on screen"
+        )
+        if live is not None:
+            live.notice(text)
+        else:
+            print(text, file=self.out, flush=True)
+
     def summary(
         self, *, timed_out: bool = False, interrupted: bool = False, gave_up: bool = False
     ) -> MonitorSummary:
         snaps = self.snapshots()
+        with self._lock:
+            out = dict(self._out)
         problem = self.plan.problem
         ids = tuple(s.id for s in problem.sensors)
-        total = fleet_collected((s.collected for s in snaps), problem.n)
+        # A vehicle out of the mission has its data on board: lost with it.
+        kept = [s.collected for s in snaps if s.vehicle not in out]
+        total = fleet_collected(kept, problem.n)
         done = set(collected_sensors(total, problem.data))
         fraction = tuple(float(min(1.0, t / v)) for t, v in zip(total, problem.data, strict=True))
         vehicles = []
@@ -607,13 +871,16 @@ class Monitor:
                     phase=str(snap.phase),
                     sensors=tuple(ids[i] for i in own),
                     expected_s=snap.expected_s,
+                    lost=snap.lost,
+                    gaps=tuple(self._silent_gap(g) for g in snap.gaps),
                 )
             )
-            quiet = snap.silent_s is None or snap.silent_s > self.silent_after_s
+            quiet = snap.silent_s is None or snap.lost
             if snap.counts and not snap.landed_and_disarmed and quiet:
                 silent.append(snap.vehicle)
         with self._lock:
             errors = tuple(self.errors)
+            failure = self.log_failure
         return MonitorSummary(
             vehicles=tuple(vehicles),
             sensor_ids=ids,
@@ -628,12 +895,29 @@ class Monitor:
             log_dir=str(self.log_dir),
             elapsed_s=self.now(),
             errors=errors,
+            log_failure=failure,
+            unlogged_s=0.0 if failure is None else max(0.0, self.now() - failure.at_s),
+            replanning=self.replanner is not None,
+            out=tuple(sorted(out.items())),
+            replans=tuple(
+                line
+                for event in (self.replanner.replans if self.replanner else [])
+                for line in event.lines()
+            ),
         )
+
+    def _silent_gap(self, gap: LinkGap) -> SilentGap:
+        return SilentGap(self._wall0 + gap.from_s, gap.seconds)
 
     def finish(
         self, *, timed_out: bool = False, interrupted: bool = False, gave_up: bool = False
     ) -> MonitorSummary:
         """The summary; the logs closed and ``summary.json`` written beside them."""
+        with self._lock:
+            # Written before the summary is made, so that it knows whether they failed.
+            if not self._closed and self.log_failure is None:
+                self._log_landing_rows()
+            self._flush_locked()
         summary = self.summary(timed_out=timed_out, interrupted=interrupted, gave_up=gave_up)
         self.close()
         with contextlib.suppress(OSError):
@@ -673,15 +957,23 @@ def open_monitor(
     log_dir: Path | None = None,
     *,
     plan: PlannedFleet | None = None,
+    lost_after_s: float | None = None,
 ) -> Monitor:
-    """A monitor for the plan in ``plan_dir``, listening on ``links`` from now on.
+    """A monitor for the plan in ``plan_dir``, listening on ``links`` from now on; with
+    ``lost_after_s``, re-planning for copters that drop out (telemetry/replanning.py).
 
     For ``ftpgcs plan --upload ... --start --watch``: open it before starting the missions,
     so that it sees the take-off, then ``run`` it once they are started.
     """
+    from ftpgcs.telemetry.replanning import InFlightReplanner
+
     plan = plan if plan is not None else load_plan(plan_dir)
     monitor = Monitor(plan, targets, log_dir or default_log_dir(plan_dir), plan_dir=plan_dir)
     monitor.attach(links)
+    if lost_after_s is not None:
+        if not lost_after_s > 0:
+            raise InputError(f"--lost-after {lost_after_s:g}: must be > 0 seconds")
+        monitor.replanner = InFlightReplanner(plan, links, targets, lost_after_s=lost_after_s)
     return monitor
 
 
@@ -697,10 +989,16 @@ def run_monitor(args: argparse.Namespace) -> int:
         m.add_argument("--sysids", help="system ids of the vehicles in order, e.g. 1,2,3")
         m.add_argument("--log", help="log directory (default: PLAN/flight-YYYYMMDD-HHMMSS)")
         m.add_argument("--timeout", type=float, help="seconds (default: 2 x longest + 300)")
+        m.add_argument("--signing-key", metavar="FILE", help="sign with this MAVLink 2 key")
         m.set_defaults(func=run_monitor)
 
-    Exit status: 0 when every vehicle with a mission has landed and disarmed; 3 on timeout
-    or when a vehicle went silent (the summary names it); 130 on Ctrl-C; 2 for bad input.
+    Exit status: 0 when every vehicle with a mission has landed and disarmed (with
+    ``--replan``: every vehicle still in the mission, and every sensor's data on one landed at
+    the base); 3 on timeout, when a vehicle went silent and never came back (the summary
+    names it), or when data stays uncollected; 130 on Ctrl-C;
+    2 for bad input, among it a log directory that cannot be written or lacks the room the
+    flight needs (checked before the links are opened). Logs that stopped in flight (a full
+    disk) leave the status as the flight's, and the summary says "log incomplete".
     An FtpgcsError is printed as one line, as ``ftpgcs.cli.main`` does.
     """
     try:
@@ -711,8 +1009,13 @@ def run_monitor(args: argparse.Namespace) -> int:
         timeout_s = args.timeout if args.timeout is not None else default_timeout_s(plan)
         if timeout_s <= 0:
             raise InputError(f"--timeout {timeout_s:g}: must be > 0 seconds")
-        with FleetLinks(targets) as links:
-            monitor = open_monitor(plan_dir, targets, links, log_dir, plan=plan)
+        check_plan_log_dir(log_dir, plan)  # before a link is opened
+        signing = signing_key_option(getattr(args, "signing_key", None))
+        with FleetLinks(targets, signing=signing) as links:
+            lost_after_s = args.lost_after if getattr(args, "replan", False) else None
+            monitor = open_monitor(
+                plan_dir, targets, links, log_dir, plan=plan, lost_after_s=lost_after_s
+            )
             where = ", ".join(f"{t.vehicle}: sysid {t.sysid} on {t.url}" for t in targets)
             print(
                 f"monitoring {len(targets)} vehicles ({where}); logging to {log_dir}/; "
@@ -729,13 +1032,19 @@ def run_monitor(args: argparse.Namespace) -> int:
 __all__ = [
     "CSV_COLUMNS",
     "LOGGED_TYPES",
+    "LogFailure",
     "Monitor",
     "MonitorSummary",
+    "SilentGap",
     "VehicleSummary",
+    "check_log_dir",
+    "check_plan_log_dir",
+    "clock_text",
     "default_log_dir",
     "default_timeout_s",
     "format_summary",
     "load_plan",
+    "log_bytes_needed",
     "message_json",
     "open_monitor",
     "run_monitor",

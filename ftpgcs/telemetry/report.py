@@ -4,6 +4,11 @@ Flown time is compared with the expected flight time, the mission as the firmwar
 (plan.json ``expected_flight_time_s``: corners, stops, its take-off and landing); the paper
 model's time (``mission_time_s``, constant speeds) is given beside it. A plan that lacks the
 expected time (an older one) is compared with the paper model, and says so.
+
+A log the monitor did not end (killed, or stopped by a full disk) is read up to its last
+complete row, and the report says where it ends: mid-flight, and why when summary.json
+knows. Telemetry gaps (a link lost and found again) are named with when and how long; the
+data estimate counts nothing over them (``MAX_GAP_S``).
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import itertools
 import json
 import math
 import sys
@@ -30,14 +36,16 @@ from ftpgcs.errors import FtpgcsError, InputError
 from ftpgcs.formats.atomic import write_bytes, write_text
 from ftpgcs.formats.plot import track_points, vehicle_colour
 from ftpgcs.geodesy import LocalFrame
-from ftpgcs.telemetry.listener import CSV_COLUMNS, load_plan
-from ftpgcs.telemetry.state import DataTally, PlannedFleet, collected_sensors
+from ftpgcs.telemetry.listener import CSV_COLUMNS, clock_text, load_plan
+from ftpgcs.telemetry.state import MAX_GAP_S, DataTally, PlannedFleet, collected_sensors
 
 FORMAT = "ftpgcs-flight-report"
-VERSION = 2
+VERSION = 3
 """2: ``expected_s``, ``paper_model_s``, ``flown_over_expected``, ``flown_over_paper_model``
 and ``compared_with`` per vehicle, in place of 1's ``flown_over_planned`` (against the paper
-model); ``planned_s`` stays, the paper model's time as in 1."""
+model); ``planned_s`` stays, the paper model's time as in 1. 3 adds, per vehicle, ``gaps``
+(``from_wall_s``, ``seconds``) and ``ends_mid_flight``, and ``log_ended`` (how the monitor
+ended its log: "cleanly", or why not)."""
 _DPI = 100
 _DONE_FACE, _DONE_EDGE = "#dcefdc", "#7fbf7f"
 _SHORT_FACE, _SHORT_EDGE = "#f8dcdc", "#d98c8c"
@@ -47,6 +55,7 @@ _SHORT_FACE, _SHORT_EDGE = "#f8dcdc", "#d98c8c"
 class Sample:
     """One row of vehicle-K.csv, as the report needs it."""
 
+    wall_s: float
     mono_s: float
     boot_s: float | None
     lat_deg: float
@@ -64,6 +73,20 @@ class FlightLog:
     """Per vehicle, in plan order."""
     tracks_m: tuple[np.ndarray, ...]
     """Per vehicle, the samples' (east, north, up) metres as a (k, 3) array."""
+    ended: str = "cleanly"
+    """How the monitor ended the log: "cleanly", or why not (from summary.json)."""
+    out: tuple[tuple[int, str], ...] = ()
+    replans: tuple[str, ...] = ()
+    """The re-plans in flight, from summary.json (``--replan``)."""
+
+
+@dataclass(frozen=True)
+class Gap:
+    """Consecutive position samples further apart than MAX_GAP_S: nothing was heard then."""
+
+    from_wall_s: float
+    seconds: float
+    """On the vehicle's clock where both samples give it, else on the ground station's."""
 
 
 @dataclass(frozen=True)
@@ -85,6 +108,14 @@ class FlownVehicle:
     """Data this vehicle's flown track collected from each sensor."""
     expected_s: float | None = None
     """As the firmware flies it (plan.json expected_flight_time_s); None: the plan lacks it."""
+    gaps: tuple[Gap, ...] = ()
+    last_wall_s: float | None = None
+    """The time of its last sample."""
+
+    @property
+    def ends_mid_flight(self) -> bool:
+        """Its log ends with it in the air: flew, and no landing followed."""
+        return self.flew and not self.landed
 
     @property
     def reference(self) -> tuple[str, float]:
@@ -115,6 +146,11 @@ class FlightReport:
     scenario: str
     vehicles: tuple[FlownVehicle, ...]
     sensors: tuple[SensorOutcome, ...]
+    ended: str = "cleanly"
+    out: tuple[tuple[int, str], ...] = ()
+    """Vehicles declared out of the mission in flight, and why (their data is not counted)."""
+    replans: tuple[str, ...] = ()
+    """What each re-plan did, as the monitor said it."""
 
     @property
     def missing(self) -> tuple[str, ...]:
@@ -161,6 +197,7 @@ def read_samples(path: Path) -> tuple[Sample, ...]:
         boot = row[col["boot_s"]]
         samples.append(
             Sample(
+                wall_s=_float(row[col["wall_s"]], path, line, "wall_s"),
                 mono_s=_float(row[col["mono_s"]], path, line, "mono_s"),
                 boot_s=None if boot == "" else _float(boot, path, line, "boot_s"),
                 lat_deg=_float(row[col["lat_deg"]], path, line, "lat_deg"),
@@ -180,7 +217,58 @@ def read_log(log_dir: Path) -> FlightLog:
     plan = load_plan(log_dir)
     samples = tuple(read_samples(log_dir / f"vehicle-{v.vehicle}.csv") for v in plan.vehicles)
     tracks = tuple(_local(plan.frame, s) for s in samples)
-    return FlightLog(log_dir, plan, samples, tracks)
+    summary = log_dir / "summary.json"
+    out, replans = _replans(summary)
+    return FlightLog(log_dir, plan, samples, tracks, _how_it_ended(summary), out, replans)
+
+
+def _replans(path: Path) -> tuple[tuple[tuple[int, str], ...], tuple[str, ...]]:
+    """summary.json's vehicles out of the mission and re-plan lines (none if it has none)."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        out = tuple((int(v), str(why)) for v, why in doc.get("out", []))
+        return out, tuple(str(line) for line in doc.get("replans", []))
+    except (OSError, UnicodeDecodeError, ValueError, TypeError, AttributeError):
+        return (), ()
+
+
+def _how_it_ended(path: Path) -> str:
+    """What summary.json says of the log's end: "cleanly", or why it ends early."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return "the monitor did not end it (no summary.json: killed, or the machine stopped)"
+    except (OSError, UnicodeDecodeError, ValueError):
+        return "its summary.json cannot be read"
+    failure = doc.get("log_failure") if isinstance(doc, dict) else None
+    if isinstance(failure, dict):
+        what = "disk full" if failure.get("disk_full") else "a log write failed"
+        at = failure.get("at_wall_s")
+        when = f" at {clock_text(at)}" if isinstance(at, int | float) else ""
+        return f"logging stopped early: {what}{when} ({failure.get('error', '?')})"
+    if not isinstance(doc, dict):
+        return "its summary.json cannot be read"
+    if doc.get("interrupted"):
+        return "the monitor was interrupted (Ctrl-C)"
+    if doc.get("timed_out"):
+        return "the monitor timed out"
+    if doc.get("gave_up"):
+        return "the monitor gave up waiting for silent vehicles"
+    return "cleanly"
+
+
+def _gaps(samples: Sequence[Sample]) -> tuple[Gap, ...]:
+    gaps = []
+    for a, b in itertools.pairwise(samples):
+        # The vehicle's clock where both give it, as the tally: a sped-up simulation's gaps
+        # are its vehicles' (a reboot, its clock going back, falls to the ground station's).
+        if a.boot_s is not None and b.boot_s is not None and b.boot_s >= a.boot_s:
+            dt = b.boot_s - a.boot_s
+        else:
+            dt = b.mono_s - a.mono_s
+        if dt > MAX_GAP_S:
+            gaps.append(Gap(a.wall_s, dt))
+    return tuple(gaps)
 
 
 def _local(frame: LocalFrame, samples: Sequence[Sample]) -> np.ndarray:
@@ -239,9 +327,14 @@ def flight_report(log: FlightLog) -> FlightReport:
                 distance_m=distance,
                 collected=tuple(float(x) for x in tally.collected),
                 expected_s=planned.expected_time_s,
+                gaps=_gaps(samples),
+                last_wall_s=samples[-1].wall_s if samples else None,
             )
         )
-    total = np.sum([v.collected for v in vehicles], axis=0) if vehicles else np.zeros(problem.n)
+    # A vehicle declared out of the mission has its data on board: lost with it.
+    gone = {v for v, _ in log.out}
+    kept = [v.collected for v in vehicles if v.vehicle not in gone]
+    total = np.sum(kept, axis=0) if kept else np.zeros(problem.n)
     done = set(collected_sensors(total, problem.data))
     sensors = tuple(
         SensorOutcome(
@@ -253,7 +346,15 @@ def flight_report(log: FlightLog) -> FlightReport:
         )
         for i, s in enumerate(problem.sensors)
     )
-    return FlightReport(str(log.log_dir), log.plan.scenario.name, tuple(vehicles), sensors)
+    return FlightReport(
+        str(log.log_dir),
+        log.plan.scenario.name,
+        tuple(vehicles),
+        sensors,
+        log.ended,
+        log.out,
+        log.replans,
+    )
 
 
 def report_json(report: FlightReport) -> dict[str, Any]:
@@ -281,6 +382,8 @@ def report_json(report: FlightReport) -> dict[str, Any]:
                 "clock": v.clock,
                 "distance_m": v.distance_m,
                 "collected": {ids[i]: a for i, a in enumerate(v.collected) if a > 0.0},
+                "gaps": [{"from_wall_s": g.from_wall_s, "seconds": g.seconds} for g in v.gaps],
+                "ends_mid_flight": v.ends_mid_flight,
             }
             for v in report.vehicles
         ],
@@ -296,6 +399,9 @@ def report_json(report: FlightReport) -> dict[str, Any]:
         ],
         "all_collected": report.all_collected,
         "missing": list(report.missing),
+        "log_ended": report.ended,
+        "out_of_mission": [{"vehicle": v, "why": why} for v, why in report.out],
+        "replans": list(report.replans),
     }
 
 
@@ -307,6 +413,7 @@ def format_report(report: FlightReport) -> str:
         f"{'flown is':<22}  {'samples':>7}  landed",
     ]
     older = []
+    gone = dict(report.out)
     for v in report.vehicles:
         if not v.counts:
             lines.append(f"{v.vehicle:>7}  empty mission")
@@ -319,6 +426,8 @@ def format_report(report: FlightReport) -> str:
             if v.landed
             else ("no (not landed by the end of the log)" if v.flew else "never flew")
         )
+        if v.vehicle in gone:
+            landed = f"out of the mission ({gone[v.vehicle]}): its data lost with it"
         expected = "-" if v.expected_s is None else f"{v.expected_s:.1f}"
         times = f"{v.flown_s:>9.1f}  {expected:>10}  {v.planned_s:>13.1f}"
         lines.append(f"{v.vehicle:>7}  {times}  {compared:<22}  {v.samples:>7}  {landed}")
@@ -333,6 +442,25 @@ def format_report(report: FlightReport) -> str:
             f"vehicle {', '.join(older)}: plan.json gives no expected flight time (an older "
             "plan); compared with the paper model"
         )
+    for v in report.vehicles:
+        for g in v.gaps:
+            lines.append(
+                f"vehicle {v.vehicle}: no telemetry for {g.seconds:.0f} s from "
+                f"{clock_text(g.from_wall_s)} (link lost, then heard again): nothing is "
+                "counted over the gap"
+            )
+    lines.extend(report.replans)
+    cut = [v for v in report.vehicles if v.ends_mid_flight and v.vehicle not in gone]
+    if cut:
+        last = max(v.last_wall_s or 0.0 for v in cut)
+        which = ", ".join(str(v.vehicle) for v in cut)
+        why = "the monitor ended before the landing" if report.ended == "cleanly" else report.ended
+        lines.append(
+            f"the log ends mid-flight (vehicle {which} in the air at the last sample, "
+            f"{clock_text(last)}): {why}"
+        )
+    elif report.ended != "cleanly":
+        lines.append(f"the log ends early: {report.ended}")
     width = max(6, *(len(s.id) for s in report.sensors))
     lines.append(f"{'sensor':<{width}}  {'data':>10}  {'collected':>10}  fraction")
     for s in report.sensors:

@@ -269,6 +269,20 @@ class Position:
 
 
 @dataclass(frozen=True)
+class LinkGap:
+    """A silence of the vehicle longer than its lost threshold, after which it was heard again."""
+
+    from_s: float
+    """When it was last heard before the silence (the caller's clock, as ``handle``'s)."""
+    to_s: float
+    """When it was heard again."""
+
+    @property
+    def seconds(self) -> float:
+        return self.to_s - self.from_s
+
+
+@dataclass(frozen=True)
 class StatusText:
     time_s: float
     severity: int
@@ -277,8 +291,11 @@ class StatusText:
 
 STATUS_KEPT = 5
 SILENT_S = 5.0
-"""A vehicle not heard for this long is shown, and summed up, as silent (telemetry streams
+"""A vehicle not heard for this long is shown, and summed up, as lost (telemetry streams
 at 1-10 Hz, and a HEARTBEAT comes every second)."""
+LOST_AFTER_S = 15.0
+"""``--lost-after``: with re-planning, a flying copter silent this long is out of the mission
+(longer than SILENT_S: a link that drops for a few seconds is common, a re-plan is not)."""
 AIRBORNE_ALT_M = 1.0
 """Without EXTENDED_SYS_STATE, an armed vehicle this far above home counts as in the air."""
 HOVER_RADIUS_M = 5.0
@@ -325,6 +342,11 @@ class VehicleSnapshot:
     expected_s: float | None = None
     """The planned flight time as the firmware flies it (None: the plan does not give it);
     ``planned_s`` is the paper model's."""
+    lost: bool = False
+    """Heard before, and silent longer than the state's ``lost_after_s`` now; not once landed
+    and disarmed (a vehicle switched off after its flight is not lost)."""
+    gaps: tuple[LinkGap, ...] = ()
+    """The silences it came back from, oldest first."""
 
     @property
     def last_text(self) -> str:
@@ -335,13 +357,21 @@ class VehicleState:
     """One vehicle, updated only by ``handle(message, now_s)``; every other member reads.
 
     ``now_s`` is any monotonic clock in seconds (the monitor's, or a test's): the state never
-    reads a clock itself.
+    reads a clock itself. Silent for more than ``lost_after_s``, the vehicle is lost; heard
+    again, the silence is kept in ``gaps``.
     """
 
     def __init__(
-        self, planned: PlannedVehicle, problem: Problem, frame: LocalFrame, sysid: int
+        self,
+        planned: PlannedVehicle,
+        problem: Problem,
+        frame: LocalFrame,
+        sysid: int,
+        lost_after_s: float = SILENT_S,
     ) -> None:
         self.planned = planned
+        self.lost_after_s = lost_after_s
+        self.gaps: list[LinkGap] = []
         self.frame = frame
         self.sysid = sysid
         self.autopilot: int | None = None
@@ -389,6 +419,8 @@ class VehicleState:
         self.messages += 1
         if self.first_heard_s is None:
             self.first_heard_s = now_s
+        if self.last_heard_s is not None and now_s - self.last_heard_s > self.lost_after_s:
+            self.gaps.append(LinkGap(self.last_heard_s, now_s))
         self.last_heard_s = now_s
         self._clock(message)
         before = self.position
@@ -525,6 +557,17 @@ class VehicleState:
             self.flight_end_boot_s = None
             self._end_boot_pending = False
 
+    def new_mission(self, planned: PlannedVehicle) -> None:
+        """A mission uploaded in flight (a re-plan) replaces the one it flew: its progress
+        starts again; its flight, its position and the data it gathered go on."""
+        self.planned = planned
+        self.current_seq = None
+        self.mission_total = None
+        self.mission_complete = False
+        self.max_seq_in_air = None
+        self.reached = set()
+        self.reached_order = []
+
     # -- reading --------------------------------------------------------------------------
 
     @property
@@ -651,7 +694,12 @@ class VehicleState:
             return Phase.HOVER
         return Phase.RETURN if at_home else Phase.TRANSIT
 
+    def silent_s(self, now_s: float) -> float | None:
+        """How long since it was last heard (None: never heard)."""
+        return None if self.last_heard_s is None else max(0.0, now_s - self.last_heard_s)
+
     def snapshot(self, now_s: float) -> VehicleSnapshot:
+        silent_s = self.silent_s(now_s)
         return VehicleSnapshot(
             vehicle=self.vehicle,
             sysid=self.sysid,
@@ -676,9 +724,15 @@ class VehicleState:
             collected=tuple(float(x) for x in self.tally.collected),
             status=tuple(self.status),
             last_heard_s=self.last_heard_s,
-            silent_s=None if self.last_heard_s is None else max(0.0, now_s - self.last_heard_s),
+            silent_s=silent_s,
             planned_sensors=self.planned.sensors,
             expected_s=self.planned.expected_time_s,
+            lost=(
+                silent_s is not None
+                and silent_s > self.lost_after_s
+                and not self.landed_and_disarmed
+            ),
+            gaps=tuple(self.gaps),
         )
 
 

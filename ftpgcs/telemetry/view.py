@@ -7,7 +7,6 @@ from collections.abc import Sequence
 from typing import TextIO
 
 from ftpgcs.telemetry.state import (
-    SILENT_S,
     PlannedFleet,
     VehicleSnapshot,
     collected_sensors,
@@ -90,9 +89,17 @@ def _clip(text: str, width: int) -> str:
 def _phase(snap: VehicleSnapshot) -> str:
     if not snap.heard:
         return "never heard"
-    if snap.silent_s is not None and snap.silent_s > SILENT_S:
-        return f"{snap.phase} (silent {snap.silent_s:.0f} s)"
+    if snap.lost:
+        return f"lost {snap.silent_s or 0.0:.0f} s ({snap.phase})"
     return str(snap.phase)
+
+
+def lost_text(snap: VehicleSnapshot) -> str:
+    """'vehicle 2 lost 12 s' while it is lost, else ''.
+
+    While lost, everything else shown of it is what it last said: the phase, item and time.
+    """
+    return f"vehicle {snap.vehicle} lost {snap.silent_s or 0.0:.0f} s" if snap.lost else ""
 
 
 def _sensors(snap: VehicleSnapshot, done: set[int], ids: Sequence[str]) -> str:
@@ -144,11 +151,12 @@ def fleet_line(states: Sequence[VehicleSnapshot], plan: PlannedFleet) -> str:
 def render(states: Sequence[VehicleSnapshot], plan: PlannedFleet, *, now_s: float) -> str:
     """The table: one row per vehicle, then the fleet's line. Pure: the same input, the same text.
 
-    Columns: vehicle, sysid, mode, armed, item k/N, phase (with "silent N s" when the vehicle
-    has not been heard for a while), time flown / expected as the firmware flies it, the
-    paper model's time (a plan without expected times: flown / paper model), battery, the
-    sensors of its plan whose data is in (count, and ids for small fields), and its last
-    status text while it is fresh: ``now_s`` is the monitor's clock, as the snapshots'.
+    Columns: vehicle, sysid, mode, armed, item k/N, phase ("lost N s (phase)" when the
+    vehicle has not been heard for a while: the rest of its row is what it last said), time
+    flown / expected as the firmware flies it, the paper model's time (a plan without
+    expected times: flown / paper model), battery, the sensors of its plan whose data is in
+    (count, and ids for small fields), and its last status text while it is fresh:
+    ``now_s`` is the monitor's clock, as the snapshots'.
     """
     problem = plan.problem
     ids = [s.id for s in problem.sensors]
@@ -190,9 +198,11 @@ def status_line(
     if collected is None:
         collected = set(collected_sensors(snap.collected, plan.problem.data))
     done = [i for i in snap.planned_sensors if i in collected]
+    head = f"{lost_text(snap)}, last heard: " if snap.lost else f"vehicle {snap.vehicle}: "
     line = (
-        f"vehicle {snap.vehicle}: {snap.mode or '-'} {'armed' if snap.armed else 'disarmed'}, "
-        f"item {snap.item if snap.item is not None else '-'}/{snap.items_total}, {_phase(snap)}, "
+        head + f"{snap.mode or '-'} {'armed' if snap.armed else 'disarmed'}, "
+        f"item {snap.item if snap.item is not None else '-'}/{snap.items_total}, "
+        f"{snap.phase}, "
         + flown_text(snap.flown_s, snap.expected_s, snap.planned_s, landed=snap.landed_and_disarmed)
     )
     if snap.battery_pct is not None:
@@ -209,8 +219,10 @@ def status_line(
 
 class LiveView:
     """On a terminal, the table redrawn in place at about 2 Hz; into a pipe or a file, one line
-    per vehicle when its phase, mode or armed state changes or a status text comes, and all
-    of them every 10 s. A status text is shown for STATUS_SHOWN_S after it came."""
+    per vehicle when its phase, mode or armed state changes, it is lost or found again, or a
+    status text comes, and all of them every 10 s. A status text is shown for STATUS_SHOWN_S
+    after it came. Events that must stay readable after the fact (a vehicle lost or found
+    again, ``notice``) are printed as lines of their own, above the table on a terminal."""
 
     def __init__(
         self,
@@ -230,8 +242,32 @@ class LiveView:
         self._last_draw_s: float | None = None
         self._last_all_s: float | None = None
         self._last_key: dict[int, tuple[object, ...]] = {}
+        self._was_lost: dict[int, bool] = {}
+        self._gaps_seen: dict[int, int] = {}
+
+    def notice(self, text: str) -> None:
+        """One line that stays: on a terminal it goes above the table, which is drawn anew."""
+        if self.tty and self._drawn_lines:
+            self.out.write(f"\x1b[{self._drawn_lines}F\x1b[J")
+            self._drawn_lines = 0
+            self._last_draw_s = None
+        print(text, file=self.out, flush=True)
+
+    def _link_events(self, states: Sequence[VehicleSnapshot]) -> None:
+        for snap in states:
+            was_lost = self._was_lost.get(snap.vehicle, False)
+            seen = self._gaps_seen.get(snap.vehicle, 0)
+            if len(snap.gaps) > seen:
+                gap = snap.gaps[-1]
+                self.notice(f"vehicle {snap.vehicle} heard again after {gap.seconds:.0f} s lost")
+            elif snap.lost and not was_lost and self.tty:
+                # Into a pipe the vehicle's own line says it, at once (its key changes).
+                self.notice(f"{lost_text(snap)}: not heard since it was in {snap.phase}")
+            self._was_lost[snap.vehicle] = snap.lost
+            self._gaps_seen[snap.vehicle] = len(snap.gaps)
 
     def update(self, states: Sequence[VehicleSnapshot], now_s: float) -> None:
+        self._link_events(states)
         if self.tty:
             if self._last_draw_s is None or now_s - self._last_draw_s >= self.redraw_s:
                 self._draw(states, now_s)
@@ -252,6 +288,7 @@ class LiveView:
                 snap.heard,
                 snap.landed_and_disarmed,
                 last_status,
+                snap.lost,
             )
             if everyone or self._last_key.get(snap.vehicle) != key:
                 print(status_line(snap, self.plan, done, now_s=now_s), file=self.out)

@@ -1,0 +1,172 @@
+"""Re-planning in flight (planning/replan.py): the copters still flying take over a lost one's
+sensors from where they are, and between them collect every sensor still to collect."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ftpgcs.items import Firmware, MavCmd
+from ftpgcs.mission import planning_problem, replan_missions
+from ftpgcs.planning.evaluate import collected_mask, evaluate
+from ftpgcs.planning.plan import FlightPlan, Leg, LegKind
+from ftpgcs.planning.problem import Problem
+from ftpgcs.planning.replan import Flying, replan
+from ftpgcs.planning.solve import plan
+from ftpgcs.scenario import load_scenario
+from ftpgcs.validation import validate_mission
+
+FIELD = Path(__file__).resolve().parents[1] / "missions" / "fig7-n30-m5.toml"
+
+
+@pytest.fixture(scope="module")
+def planned() -> tuple[Problem, FlightPlan, list[list[int]]]:
+    problem = load_scenario(FIELD).problem
+    flight = plan(problem, "vrp")
+    routes = []
+    for vehicle in flight.vehicles:
+        order: list[int] = []
+        for leg in vehicle.legs:
+            if leg.sensor is not None and leg.sensor not in order:
+                order.append(leg.sensor)
+        routes.append(order)
+    return problem, flight, routes
+
+
+def _collected_by_the_new_legs(
+    problem: Problem, legs: tuple[tuple[Leg, ...], ...], sensors: list[int]
+) -> None:
+    # Judged afresh by the evaluator on the whole field, not by the re-plan's own numbers.
+    flown = evaluate(problem, [list(v) for v in legs])
+    got = collected_mask(flown.total, flown.required)
+    missing = [problem.sensors[i].id for i in sensors if not got[i]]
+    assert missing == []
+
+
+def test_a_copter_lost_at_the_start_leaves_its_sensors_to_the_others(
+    planned: tuple[Problem, FlightPlan, list[list[int]]],
+) -> None:
+    problem, _, routes = planned
+    h = problem.fleet.cruise_alt_m
+    flying = [Flying(k + 1, (0.0, 0.0, h), tuple(r)) for k, r in enumerate(routes) if k != 1]
+    result = replan(problem, flying, routes[1])
+    assert result.vehicles == (1, 3, 4, 5)
+    assert sorted(i for taken in result.taken for i in taken) == sorted(routes[1])
+    _collected_by_the_new_legs(problem, result.legs, list(range(problem.n)))
+    for legs in result.legs:
+        assert legs[0].start == (0.0, 0.0, h)
+        assert legs[-1].kind is LegKind.LAND and legs[-1].end == (0.0, 0.0, 0.0)
+    # No worse than planning the four of them afresh from the base, by more than a little:
+    # their own routes are kept unless moving a visit pays.
+    fresh = plan(problem.with_vehicles(4), "vrp")
+    assert result.max_time_s <= 1.05 * fresh.max_time_s
+
+
+def test_copters_half_way_round_finish_their_own_and_the_lost_ones_sensors(
+    planned: tuple[Problem, FlightPlan, list[list[int]]],
+) -> None:
+    problem, _, routes = planned
+    h = problem.fleet.cruise_alt_m
+    flying, still = [], list(routes[1])
+    for k, route in enumerate(routes):
+        if k == 1:
+            continue
+        half = len(route) // 2
+        x, y = problem.xy_m[route[half]]
+        flying.append(Flying(k + 1, (float(x), float(y), h), tuple(route[half:])))
+        still += route[half:]
+    result = replan(problem, flying, routes[1])
+    assert sorted(result.sensors) == sorted(still)
+    _collected_by_the_new_legs(problem, result.legs, still)
+    done_already = {i for k, r in enumerate(routes) if k != 1 for i in r[: len(r) // 2]}
+    visited = {leg.sensor for legs in result.legs for leg in legs if leg.sensor is not None}
+    assert not visited & done_already  # nobody goes back for what is in already
+    for f, legs in zip(flying, result.legs, strict=True):
+        assert legs[0].start == f.at_m  # on from where it is (a 0 s hover where it is at one)
+
+
+def test_a_copter_below_the_cruise_altitude_climbs_first_and_one_with_nothing_goes_home(
+    planned: tuple[Problem, FlightPlan, list[list[int]]],
+) -> None:
+    problem, _, routes = planned
+    h = problem.fleet.cruise_alt_m
+    x, y = problem.xy_m[routes[0][0]]
+    diving = Flying(1, (float(x), float(y), 20.0), tuple(routes[0]))
+    idle = Flying(3, (300.0, -200.0, h), ())
+    result = replan(problem, [diving, idle], [])
+    first = result.legs[0][0]
+    assert first.kind is LegKind.CLIMB and first.start == (float(x), float(y), 20.0)
+    assert first.end == (float(x), float(y), h)
+    kinds = [leg.kind for leg in result.legs[1]]
+    assert kinds == [LegKind.RETURN, LegKind.LAND]
+    assert result.time_s[1] == pytest.approx(np.hypot(300.0, 200.0) / 10.0 + h / 2.0)
+
+
+def test_nothing_left_to_collect_sends_everyone_home() -> None:
+    problem = load_scenario(FIELD).problem
+    result = replan(problem, [Flying(2, (100.0, 0.0, 60.0))], [])
+    assert [leg.kind for leg in result.legs[0]] == [LegKind.RETURN, LegKind.LAND]
+    assert result.sensors == () and result.max_time_s == pytest.approx(10.0 + 30.0)
+
+
+def test_a_sensor_cannot_be_ahead_of_two_copters() -> None:
+    problem = load_scenario(FIELD).problem
+    with pytest.raises(ValueError, match="ahead of two copters"):
+        replan(problem, [Flying(1, (0, 0, 60), (3,)), Flying(2, (0, 0, 60), (3,))], [])
+    with pytest.raises(ValueError, match="at least one copter"):
+        replan(problem, [], [1])
+
+
+def test_orphans_beyond_the_copters_endurance_are_named_not_flown(
+    planned: tuple[Problem, FlightPlan, list[list[int]]],
+) -> None:
+    problem, _, routes = planned
+    h = problem.fleet.cruise_alt_m
+    flying = [Flying(k + 1, (0.0, 0.0, h), tuple(r)) for k, r in enumerate(routes) if k != 1]
+    free = replan(problem, flying, routes[1])
+    # Each copter may fly what its own route takes and 10 s more: not all orphans fit.
+    own = replan(problem, flying, [])
+    limits = [t + 10.0 for t in own.time_s]
+    tight = replan(problem, flying, routes[1], endurance_s=limits)
+    assert tight.unreachable and set(tight.unreachable) <= set(routes[1])
+    assert all(t <= limit for t, limit in zip(tight.time_s, limits, strict=True))
+    assert not set(tight.unreachable) & set(tight.sensors)
+    _collected_by_the_new_legs(problem, tight.legs, list(tight.sensors))
+    assert free.unreachable == () and tight.max_time_s <= max(limits)
+
+
+@pytest.mark.parametrize("firmware", list(Firmware))
+def test_a_replan_becomes_missions_from_mid_air_that_pass_the_robustness_check(
+    firmware: Firmware,
+) -> None:
+    scenario = load_scenario(FIELD)
+    problem = planning_problem(scenario, firmware)
+    flight = plan(problem, "vrp")
+    routes = [
+        list(dict.fromkeys(leg.sensor for leg in v.legs if leg.sensor is not None))
+        for v in flight.vehicles
+    ]
+    h = problem.fleet.cruise_alt_m
+    flying = []
+    for k, route in enumerate(routes):
+        if k == 1:
+            continue
+        x, y = problem.xy_m[route[len(route) // 2]]
+        # Mid-dive, a little off its visit point.
+        flying.append(
+            Flying(k + 1, (float(x) + 5, float(y) - 3, h - 7), tuple(route[len(route) // 2 :]))
+        )
+    result = replan(problem, flying, routes[1])
+    missions = replan_missions(scenario, firmware, result, [f.at_m for f in flying])
+    assert [m.vehicle for m in missions.missions] == [1, 3, 4, 5]
+    assert missions.robust.all_collected
+    for mission, f in zip(missions.missions, flying, strict=True):
+        validate_mission(mission, f"vehicle {mission.vehicle}")
+        commands = [i.command for i in mission.flight_items]
+        assert MavCmd.NAV_TAKEOFF not in commands and commands[-1] == MavCmd.NAV_LAND
+        # Straight up to the cruise altitude first, above where it is.
+        first = next(i for i in mission.flight_items if i.command == MavCmd.NAV_WAYPOINT)
+        east, north, _ = scenario.frame.to_local(first.lat_deg, first.lon_deg)
+        assert (east, north, first.z) == pytest.approx((f.at_m[0], f.at_m[1], h), abs=0.02)
