@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import os
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import settings
 
+from ftpgcs.mission import Firmware, MissionItem, build_missions
 from ftpgcs.planning.plan import FlightPlan
 from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
 from ftpgcs.planning.solve import plan
+from ftpgcs.scenario import load_scenario
 
 # Locally every run draws new examples (that is how they find bugs); in CI the draws are fixed,
 # so a submission never fails on an example nobody has seen.
@@ -73,3 +77,17 @@ ROBUST_ERROR_M = 2.5  # both firmwares' default position error
 def robust_plan(problem: Problem, algorithm: str = "ftpm") -> FlightPlan:
     """A plan for missions: made with the default robustness margin, as ``ftpgcs plan`` does."""
     return plan(problem.with_position_error(ROBUST_ERROR_M), algorithm)
+
+
+def hovering_missions(firmware: Firmware) -> list[tuple[MissionItem, ...]]:
+    """small.toml for three copters, with 200 times the data: missions that dive and hover,
+    for the link tests."""
+    scenario = load_scenario(Path(__file__).parent / "data" / "small.toml")
+    problem = scenario.problem
+    problem = replace(
+        problem,
+        fleet=replace(problem.fleet, vehicles=3),
+        sensors=tuple(replace(s, data=s.data * 200) for s in problem.sensors),
+    )
+    built = build_missions(robust_plan(problem), problem, scenario.frame, firmware).missions
+    return [m.items for m in built]

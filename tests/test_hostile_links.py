@@ -32,11 +32,10 @@ from ftpgcs.link.mission_protocol import (
     put_mission,
 )
 from ftpgcs.link.transport import Message, encoder, mavlink
-from ftpgcs.mission import Firmware, MissionItem, build_missions
-from ftpgcs.scenario import load_scenario
+from ftpgcs.mission import Firmware, MissionItem
 from ftpgcs.sim.relay import UdpRelay
 from ftpgcs.sim.vehicle import SimVehicle
-from tests.conftest import robust_plan
+from tests.conftest import hovering_missions
 from tests.fakes import FakeClock, FakeLink, FakeVehicle
 
 DATA = Path(__file__).parent / "data"
@@ -47,16 +46,9 @@ FIRMWARE = Firmware.ARDUPILOT  # MAVSDK stores items as sent; seq 0 is a home it
 @pytest.fixture(scope="module")
 def missions() -> list[tuple[MissionItem, ...]]:
     """small.toml for three copters, with 200 times the data: missions that dive and hover."""
-    scenario = load_scenario(DATA / "small.toml")
-    problem = scenario.problem
-    problem = replace(
-        problem,
-        fleet=replace(problem.fleet, vehicles=3),
-        sensors=tuple(replace(s, data=s.data * 200) for s in problem.sensors),
-    )
-    built = build_missions(robust_plan(problem), problem, scenario.frame, FIRMWARE).missions
-    assert len(built) == 3 and all(len(m.items) >= 8 for m in built)
-    return [m.items for m in built]
+    built = hovering_missions(FIRMWARE)
+    assert len(built) == 3 and all(len(m) >= 8 for m in built)
+    return built
 
 
 @pytest.fixture(scope="module", autouse=True)

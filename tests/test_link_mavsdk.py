@@ -14,7 +14,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,10 +26,9 @@ from mavsdk.plugins.mission_raw_server import MissionRawServer, MissionRawServer
 from ftpgcs.errors import MissionTransferError
 from ftpgcs.link.connection import Connection, LinkUrl, VehicleLink
 from ftpgcs.link.mission_protocol import TransferResult, put_mission
-from ftpgcs.mission import Firmware, MissionItem, build_missions
-from ftpgcs.scenario import load_scenario
+from ftpgcs.mission import Firmware, MissionItem
 from ftpgcs.sim.relay import DirectionStats, UdpRelay, free_udp_port
-from tests.conftest import robust_plan
+from tests.conftest import hovering_missions
 
 DATA = Path(__file__).parent / "data"
 FIRMWARE = Firmware.ARDUPILOT  # items with a home at seq 0; MAVSDK stores them as sent
@@ -63,16 +62,9 @@ def no_threads_left() -> Iterator[None]:
 @pytest.fixture(scope="module")
 def missions() -> list[tuple[MissionItem, ...]]:
     """small.toml for three copters, with 200 times the data: every mission dives and hovers."""
-    scenario = load_scenario(DATA / "small.toml")
-    problem = scenario.problem
-    problem = replace(
-        problem,
-        fleet=replace(problem.fleet, vehicles=3),
-        sensors=tuple(replace(s, data=s.data * 200) for s in problem.sensors),
-    )
-    built = build_missions(robust_plan(problem), problem, scenario.frame, FIRMWARE).missions
-    assert len(built) == 3 and all(19 in {i.command for i in m.items} for m in built)
-    return [m.items for m in built]
+    built = hovering_missions(FIRMWARE)
+    assert len(built) == 3 and all(19 in {i.command for i in m} for m in built)
+    return built
 
 
 # -- peers ----------------------------------------------------------------------------------

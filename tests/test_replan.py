@@ -11,7 +11,7 @@ import pytest
 from ftpgcs.items import Firmware, MavCmd
 from ftpgcs.mission import planning_problem, replan_missions
 from ftpgcs.planning.evaluate import collected_mask, evaluate
-from ftpgcs.planning.plan import FlightPlan, Leg, LegKind
+from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, sensor_order
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.replan import Flying, replan
 from ftpgcs.planning.solve import plan
@@ -25,14 +25,7 @@ FIELD = Path(__file__).resolve().parents[1] / "missions" / "fig7-n30-m5.toml"
 def planned() -> tuple[Problem, FlightPlan, list[list[int]]]:
     problem = load_scenario(FIELD).problem
     flight = plan(problem, "vrp")
-    routes = []
-    for vehicle in flight.vehicles:
-        order: list[int] = []
-        for leg in vehicle.legs:
-            if leg.sensor is not None and leg.sensor not in order:
-                order.append(leg.sensor)
-        routes.append(order)
-    return problem, flight, routes
+    return problem, flight, [sensor_order(v.legs) for v in flight.vehicles]
 
 
 def _collected_by_the_new_legs(
@@ -144,10 +137,7 @@ def test_a_replan_becomes_missions_from_mid_air_that_pass_the_robustness_check(
     scenario = load_scenario(FIELD)
     problem = planning_problem(scenario, firmware)
     flight = plan(problem, "vrp")
-    routes = [
-        list(dict.fromkeys(leg.sensor for leg in v.legs if leg.sensor is not None))
-        for v in flight.vehicles
-    ]
+    routes = [sensor_order(v.legs) for v in flight.vehicles]
     h = problem.fleet.cruise_alt_m
     flying = []
     for k, route in enumerate(routes):

@@ -8,6 +8,7 @@ horizontal legs at v_f, vertical legs at v_h, hovers as written.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -89,3 +90,8 @@ class FlightPlan:
 
 def vehicle_time_s(legs: tuple[Leg, ...] | list[Leg], fleet: Fleet) -> float:
     return sum(leg.duration_s(fleet) for leg in legs)
+
+
+def sensor_order(legs: Sequence[Leg]) -> list[int]:
+    """The sensors ``legs`` serve (dive, hover, climb), in the order they first serve them."""
+    return list(dict.fromkeys(leg.sensor for leg in legs if leg.sensor is not None))

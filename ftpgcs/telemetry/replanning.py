@@ -38,6 +38,7 @@ from ftpgcs.link.fleet import FleetLinks, VehicleTarget, upload_fleet
 from ftpgcs.link.transport import AUTOPILOT_COMPID, encoder, mavlink
 from ftpgcs.mission import planning_problem, replan_missions
 from ftpgcs.planning.evaluate import collected_mask
+from ftpgcs.planning.plan import sensor_order
 from ftpgcs.planning.replan import Flying, replan
 from ftpgcs.telemetry.state import LOST_AFTER_S, PlannedFleet, PlannedVehicle, VehicleSnapshot
 
@@ -109,14 +110,11 @@ class InFlightReplanner:
     """Vehicles out of the mission, and why."""
     told_home: set[int] = field(default_factory=set)
     replans: list[ReplanEvent] = field(default_factory=list)
-    uncollectable: set[int] = field(default_factory=set)
-    """Sensors no copter left could take on."""
 
     def __post_init__(self) -> None:
-        self._routes: dict[int, list[int]] = {}
-        for k, vehicle in enumerate(self.plan.plan.vehicles, start=1):
-            order = [leg.sensor for leg in vehicle.legs if leg.sensor is not None]
-            self._routes[k] = list(dict.fromkeys(order))
+        self._routes = {
+            k: sensor_order(vehicle.legs) for k, vehicle in enumerate(self.plan.plan.vehicles, 1)
+        }
         self._last_heard_when_out: dict[int, float] = {}
 
     # -- deciding -------------------------------------------------------------------------
@@ -214,13 +212,12 @@ class InFlightReplanner:
                 tuple(i for i in self._routes.get(snap.vehicle, []) if not done[i]),
             )
             for snap in flying_snaps
-            if snap.position is not None
+            if snap.position is not None  # (as filtered above: for the type checker)
         ]
         ahead = {i for f in flying for i in f.ahead}
         orphans = [i for i in range(problem.n) if not done[i] and i not in ahead]
         lost, reasons = tuple(new), tuple(new.values())
         if not flying:
-            self.uncollectable |= set(orphans)
             self._record(
                 ReplanEvent(
                     monitor.now(),
@@ -259,9 +256,7 @@ class InFlightReplanner:
             link = self.links.link(by_vehicle[outcome.vehicle])
             link.send(encoder.mission_set_current_encode(link.sysid, AUTOPILOT_COMPID, first))
             row = result.vehicles.index(outcome.vehicle)
-            route = list(
-                dict.fromkeys(leg.sensor for leg in result.legs[row] if leg.sensor is not None)
-            )
+            route = sensor_order(result.legs[row])
             # Times from the take-off, as the view compares them with the time flown.
             flown_s = snaps[outcome.vehicle].flown_s
             planned = PlannedVehicle.from_mission(
@@ -269,7 +264,6 @@ class InFlightReplanner:
             )
             monitor.replace_mission(outcome.vehicle, planned)
             self._routes[outcome.vehicle] = route
-        self.uncollectable |= set(result.unreachable)
         moved = tuple(
             (v, tuple(ids[i] for i in taken))
             for v, taken in zip(result.vehicles, result.taken, strict=True)
@@ -278,12 +272,7 @@ class InFlightReplanner:
             (m.vehicle, t) for m, t in zip(missions.missions, missions.expected_time_s, strict=True)
         )
         routes = tuple(
-            (
-                v,
-                tuple(
-                    ids[i] for i in dict.fromkeys(g.sensor for g in legs if g.sensor is not None)
-                ),
-            )
+            (v, tuple(ids[i] for i in sensor_order(legs)))
             for v, legs in zip(result.vehicles, result.legs, strict=True)
         )
         self._record(
