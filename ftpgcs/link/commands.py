@@ -33,6 +33,7 @@ ACK_TIMEOUT_S = 1.0
 RETRIES = 5
 ARM_PATIENCE_S = 60.0
 ARM_RETRY_S = 2.0
+START_PATIENCE_S = 10.0
 
 
 def result_name(code: int) -> str:
@@ -108,15 +109,24 @@ def send_command(
 
 
 def _arm(link: Link, clock: Clock) -> None:
-    deadline = clock.now() + ARM_PATIENCE_S
+    # Pre-arm checks fail until the estimator has a position: try again.
+    _until_accepted(link, clock, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), ARM_PATIENCE_S)
+
+
+def _until_accepted(
+    link: Link, clock: Clock, command: int, params: tuple[float, ...], patience_s: float
+) -> None:
+    """``command``, sent again every ARM_RETRY_S while the vehicle refuses it, for up to
+    ``patience_s``."""
+    deadline = clock.now() + patience_s
     while True:
         try:
-            send_command(link, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), clock)
+            send_command(link, command, params, clock)
             return
         except CommandError as error:
             if error.kind is not Failure.REFUSED or clock.now() > deadline:
                 raise
-            _drain(link, clock, ARM_RETRY_S)  # pre-arm checks still failing: try again
+            _drain(link, clock, ARM_RETRY_S)
 
 
 def _taking_off(message: Message) -> bool:
@@ -221,4 +231,6 @@ def start_mission(
         elif step.kind is StepKind.TAKEOFF:
             send_command(link, step.command, step.params, clock, done_already=_taking_off)
         else:
-            send_command(link, step.command, step.params, clock)
+            # PX4 answers MISSION_START DENIED while its navigator has not yet checked the
+            # mission against a fence uploaded just before (seen on SITL): it passes once it has.
+            _until_accepted(link, clock, step.command, step.params, START_PATIENCE_S)
