@@ -150,6 +150,46 @@ def test_large_fields_skip_the_routing_and_ftpm_and_still_plan(
     assert evaluate(p, got).all_collected
 
 
+def test_small_fleets_route_with_four_models_and_gain_on_a_seeded_field(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A measurement that must not regress, not a guarantee: with s = 0.75 and 0.25 besides
+    # 0.5 and 0 (and the moves from each model's best) seed 1 flies 402.4 s -> 400.7 s as
+    # flown; seed 2 is the same plan either way.
+    got = {}
+    for seed in (1, 2):
+        p = _field(seed, 30, 3).with_position_error(2.5).with_flight(ARDUPILOT_LIKE)
+        four = plan_vrp(p)
+        assert evaluate(p, four).all_collected
+        with monkeypatch.context() as patch:
+            patch.setattr(solve, "SMALL_FLEET", 0)  # two models, as for larger fleets
+            two = plan_vrp(p)
+        got[seed] = (_as_flown(p, four), _as_flown(p, two))
+    assert got[1][0] < got[1][1] - 1.0
+    assert got[2][0] <= got[2][1] + 1e-6
+
+
+def test_large_fleets_plan_without_splitting_a_tour(monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_tours(*_: object) -> list[object]:
+        raise AssertionError("a fleet of 5 on 14 sensors should not split a tour")
+
+    monkeypatch.setattr(solve, "candidate_tours", no_tours)
+    p = _field(3, 14, 5).with_position_error(2.5).with_flight(ARDUPILOT_LIKE)
+    got = plan_vrp(p)
+    assert evaluate(p, got).all_collected
+    assert _as_flown(p, got) <= _as_flown(p, plan_ftpm(p)) + 1e-9
+
+
+def test_split_tours_stand_in_when_the_routing_finds_nothing(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(solve, "partitions", lambda *a, **k: [])
+    p = _field(3, 14, 5).with_position_error(2.5).with_flight(ARDUPILOT_LIKE)
+    got = plan_vrp(p)
+    assert evaluate(p, got).all_collected
+    assert sum(1 for v in got.vehicles if v.legs) > 1  # a split tour, not one copter
+
+
 def test_flown_times_equal_the_plan_where_the_copter_flies_what_is_drawn() -> None:
     p = _field(10, 8, 2)
     got = plan_vrp(p)

@@ -29,6 +29,8 @@ from ftpgcs.planning.tour import candidate_tours, lkh_tspn, retoured
 from ftpgcs.planning.tspn import tspn_candidates
 from ftpgcs.planning.vrp import (
     ROUTING_SHARES_OF_RADIUS,
+    SMALL_FLEET,
+    SMALL_FLEET_SHARES_OF_RADIUS,
     VRP_MAX_N,
     Reroute,
     ShareCost,
@@ -113,6 +115,13 @@ FTPM_CHECK_MAX_N = 150
 it when it is shorter; above, FTPM's split of plan_vrp's own tour stands in for it."""
 
 
+TOUR_SPLITS_MIN_M = 5
+"""From this many copters on (up to FTPM_CHECK_MAX_N sensors) no single tour is split: on the
+bench's 21 fields with m >= 5 a split tour was never among the four best candidates (the
+routing's partitions and the moves on them were), and the tours and their splits cost 0.3-0.4 s
+of a 1.2-2.5 s plan."""
+
+
 def _share(pps: PpsSolution, sensors: Sequence[int]) -> PpsSolution:
     """PPSA's result for some of the sensors: each visit depends only on its sensor's data."""
     idx = np.asarray(sensors, dtype=np.int64)
@@ -169,12 +178,14 @@ def plan_vrp(problem: Problem) -> FlightPlan:
     Candidates, every one certified (hovers sized by the evaluator):
 
     - each good single tour (tour.candidate_tours) split for the least longest mission
-      (balanced.py) and as FTPM splits it;
+      (balanced.py) and as FTPM splits it, unless the fleet has TOUR_SPLITS_MIN_M copters or
+      more and FTPM itself is checked;
     - for m > 1 and up to VRP_MAX_N sensors, every partition of a min-max routing of the
-      sensors (vrp.partitions, two routing models), each copter on the shortest tour of
-      its own share;
-    - the best so far with visits moved off its longest route while that helps, judged
-      exactly (vrp.rebalance; capped above VRP_MAX_N, skipped above REBALANCE_MAX_N);
+      sensors (vrp.partitions, two routing models, four for up to vrp.SMALL_FLEET copters),
+      each copter on the shortest tour of its own share;
+    - the best so far (and, for up to vrp.SMALL_FLEET copters, each routing model's best)
+      with visits moved off its longest route while that helps, judged exactly
+      (vrp.rebalance; capped above VRP_MAX_N, skipped above REBALANCE_MAX_N);
     - the best so far with short stops turned into deeper visits (flown.deepen_stops);
     - FTPM itself, up to FTPM_CHECK_MAX_N sensors.
 
@@ -203,27 +214,50 @@ def plan_vrp(problem: Problem) -> FlightPlan:
         plan = fly(padded)
         ranked.append((rank(plan), padded, plan))
 
-    for candidate in candidate_tours(problem.xy_m, problem.disk_radius_m, np.zeros(2)):
-        tour = ftpsa_tour(problem, pps, lambda *_, tour=candidate: tour)
-        splits = [balanced_split(tour, problem, m)]
-        if m > 1:
-            splits.append(split_tour(tour, problem.fleet, m))
-        if problem.n > VRP_MAX_N and len(splits) > 1:
-            # On large fields judging each as flown costs seconds: the split that is shorter
-            # as drawn goes on (as plan_balanced chooses).
-            drawn = [fly(routes).max_time_s for routes in splits]
-            splits = [splits[int(np.argmin(drawn))]]
-        for routes in splits:
-            consider(routes)
+    def split_tours() -> None:
+        for candidate in candidate_tours(problem.xy_m, problem.disk_radius_m, np.zeros(2)):
+            tour = ftpsa_tour(problem, pps, lambda *_, tour=candidate: tour)
+            splits = [balanced_split(tour, problem, m)]
+            if m > 1:
+                splits.append(split_tour(tour, problem.fleet, m))
+            if problem.n > VRP_MAX_N and len(splits) > 1:
+                # On large fields judging each as flown costs seconds: the split that is
+                # shorter as drawn goes on (as plan_balanced chooses).
+                drawn = [fly(routes).max_time_s for routes in splits]
+                splits = [splits[int(np.argmin(drawn))]]
+            for routes in splits:
+                consider(routes)
+
+    # A large fleet's plan comes from the routing, and FTPM itself is checked below: only
+    # fields too large for that check need the split tours as its stand-in.
+    routed = m >= TOUR_SPLITS_MIN_M and problem.n <= FTPM_CHECK_MAX_N
+    if not routed:
+        split_tours()
+    model_bests: list[tuple[tuple[float, float], list[list[Stop]], FlightPlan]] = []
     if m > 1 and problem.n <= VRP_MAX_N:
-        for share_of_radius in ROUTING_SHARES_OF_RADIUS:
+        models: tuple[float, ...] = ROUTING_SHARES_OF_RADIUS
+        if m <= SMALL_FLEET:
+            models = (*models, *SMALL_FLEET_SHARES_OF_RADIUS)
+        for share_of_radius in models:
             model = routing_model(problem, visits, share_of_radius)
+            # Each from scratch: a search started from the best plan so far found the same
+            # partitions again (tried: 9 of the bench's 24 fields with m <= 3 got longer).
+            before = len(ranked)
             for shares in partitions(model, m):
                 consider([cost(share)[1] for share in shares])
+            if len(ranked) > before and m <= SMALL_FLEET:
+                model_bests.append(min(ranked[before:], key=lambda c: c[0]))
+    if not ranked:  # the routing found nothing within its solves
+        split_tours()
     if m > 1 and problem.n <= REBALANCE_MAX_N:
-        _, routes, plan = min(ranked, key=lambda c: c[0])
-        visited = [s.sensor for r in routes for s in r]
-        if len(set(visited)) == len(visited):  # no hover shared between copters
+        best = min(ranked, key=lambda c: c[0])
+        # With four routing models the best plan is not always the best start for the moves
+        # (tried: the best alone ended longer than before on 2 of the bench's 24 fields with
+        # m <= 3): each model's best is moved too.
+        for _, routes, plan in [best, *(c for c in model_bests if c is not best)]:
+            visited = [s.sensor for r in routes for s in r]
+            if len(set(visited)) != len(visited):  # a hover shared between copters
+                continue
             times = [v.predicted_time_s for v in plan.vehicles]
             moves = None if problem.n <= VRP_MAX_N else LARGE_FIELD_MOVES_PER_COPTER * m
             moved, _ = rebalance(problem, visits, routes, times, _retoured(problem, pps), moves)

@@ -44,6 +44,16 @@ one good tour; the planner then relies on that (see solve.plan_vrp)."""
 ROUTING_SHARES_OF_RADIUS = (0.5, 0.0)
 """The routing models tried (see above): each costs one bisection."""
 
+SMALL_FLEET_SHARES_OF_RADIUS = (0.75, 0.25)
+"""More routing models for a fleet of up to SMALL_FLEET copters, where one partition decides
+the longest mission: which model's partition flies shortest varies from field to field
+(measured on the bench's fields with m = 2-3: up to 5 % between the best and the worst of
+s = 0.75, 0.5, 0.25 and 0, each the best on some field; s = 1 never beat them)."""
+
+SMALL_FLEET = 3
+"""Up to this many copters the extra models are routed too: each costs a bisection (0.4-1 s
+at 50-80 sensors); at m = 5 they shortened no plan of the bench."""
+
 _TENTHS = 10.0  # PyVRP's durations are integers: tenths of a second
 _TOLERANCE = 0.01  # bisect until the bounds are this close, relative
 _MAX_SOLVES = 10
