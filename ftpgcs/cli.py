@@ -506,6 +506,24 @@ def _cmd_bench_link(args: argparse.Namespace) -> int:
     return 1 if link.failures(rows) else 0
 
 
+def _cmd_bench_replan(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import replan
+    from ftpgcs.bench.scale import Case
+
+    if args.repeats < 1:
+        raise InputError(f"--repeats {args.repeats}: must be >= 1")
+    case = Case(args.sensors, args.vehicles)
+    if not 1 <= args.lose <= case.vehicles or case.vehicles < 2:
+        raise InputError(f"--lose {args.lose}: the fleet has copters 1 to {case.vehicles}")
+    runs = []
+    for k in range(args.repeats):
+        run = replan.run_once(case, args.seed + k, args.lose, args.after, args.speedup)
+        print(f"run {k + 1}/{args.repeats}: {run.seconds} s", file=sys.stderr, flush=True)
+        runs.append(run)
+    print(replan.format_table(case, runs, args.speedup))
+    return 0 if all(r.collected and r.seconds is not None for r in runs) else 1
+
+
 def _cmd_bench_scale(args: argparse.Namespace) -> int:
     from ftpgcs.bench import scale
     from ftpgcs.planning.solve import ALGORITHMS
@@ -775,6 +793,19 @@ def build_parser() -> argparse.ArgumentParser:
     bsc.add_argument("--seed", type=int, default=2024)
     bsc.add_argument("--out", help="also write scale.csv here")
     bsc.set_defaults(func=_cmd_bench_scale)
+    br = bsub.add_parser(
+        "replan", help="how long an in-flight re-plan takes on the simulated fleet (issue 11)"
+    )
+    br.add_argument("--sensors", type=int, default=200, help="field size (default 200)")
+    br.add_argument("--vehicles", type=int, default=10, help="copters (default 10)")
+    br.add_argument("--lose", type=int, default=2, help="the copter lost (default 2)")
+    br.add_argument(
+        "--after", type=float, default=200.0, help="seconds into its flight (default 200)"
+    )
+    br.add_argument("--speedup", type=float, default=5.0, help="simulated time factor (default 5)")
+    br.add_argument("--repeats", type=int, default=3, help="fields, one run each (default 3)")
+    br.add_argument("--seed", type=int, default=2024)
+    br.set_defaults(func=_cmd_bench_replan)
     bl = bsub.add_parser(
         "link", help="uploads through lossy, duplicating, reordering links (issue 10's targets)"
     )

@@ -8,14 +8,24 @@ of the fence or too far names the sensors that lie beyond.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import replace
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, replace
 
+import numpy as np
 from shapely.geometry import Point, Polygon
 
 from ftpgcs.errors import InputError
 from ftpgcs.items import POSITIONAL, MavCmd
-from ftpgcs.mission import Firmware, FleetMissions, planning_problem, scenario_missions
+from ftpgcs.mission import (
+    Firmware,
+    FleetMissions,
+    Mission,
+    planning_problem,
+    replan_missions,
+    scenario_missions,
+)
+from ftpgcs.planning.plan import sensor_order
+from ftpgcs.planning.replan import Flying, Replan, replan
 from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import Scenario
 
@@ -39,35 +49,64 @@ def replanner(scenario: Scenario, firmware: Firmware, algorithm: str) -> Replann
 
 def check_limits(scenario: Scenario, missions: FleetMissions, replan: Replanner) -> None:
     """Raise InputError for the first limit the missions break (nothing else happens)."""
+    fence = _fence(scenario)
+    for mission in missions.missions:
+        breach = next(_breaches(scenario, mission, fence), None)
+        if breach is not None:
+            raise InputError(breach.text)
+    if scenario.limits.max_flight_time_s is not None:
+        _check_endurance(scenario, missions, scenario.limits.max_flight_time_s, replan)
+
+
+@dataclass(frozen=True)
+class Breach:
+    """A point of a mission that breaks a place limit (altitude, distance, fence)."""
+
+    text: str
+    """What breaks which limit, in words, with what would fix it."""
+    east_m: float
+    north_m: float
+    """Where the point is."""
+
+
+def mission_breach(scenario: Scenario, mission: Mission) -> Breach | None:
+    """The first of the scenario's place limits that a point of ``mission`` breaks, or None
+    when it keeps to them all."""
+    return next(_breaches(scenario, mission, _fence(scenario)), None)
+
+
+def _fence(scenario: Scenario) -> Polygon | None:
+    corners = scenario.limits.fence_polygon
+    return Polygon([(lon, lat) for lat, lon in corners]) if corners else None
+
+
+def _breaches(scenario: Scenario, mission: Mission, fence: Polygon | None) -> Iterator[Breach]:
     limits = scenario.limits
     frame = scenario.frame
-    fence = (
-        Polygon([(lon, lat) for lat, lon in limits.fence_polygon]) if limits.fence_polygon else None
-    )
-    for mission in missions.missions:
-        for number, item in enumerate(mission.flight_items, start=1):
-            if item.command not in POSITIONAL or item.command == MavCmd.NAV_LAND:
-                continue
-            where = f"vehicle {mission.vehicle} item {number}"
-            if limits.max_alt_m is not None and item.z > limits.max_alt_m:
-                raise InputError(
-                    f"limits.max_alt_m: {where} flies at {item.z:g} m, limit "
-                    f"{limits.max_alt_m:g} m: lower fleet.cruise_alt_m"
-                )
-            east, north, _ = frame.to_local(item.lat_deg, item.lon_deg)
-            distance = math.hypot(east, north)
-            if limits.max_distance_m is not None and distance > limits.max_distance_m:
-                raise InputError(
-                    f"limits.max_distance_m: {where} is {distance:,.0f} m from the base, limit "
-                    f"{limits.max_distance_m:,.0f} m: {_beyond(scenario, limits.max_distance_m)}"
-                )
-            if fence is not None and not fence.contains(Point(item.lon_deg, item.lat_deg)):
-                raise InputError(
-                    f"limits.fence_polygon: {where} at ({item.lat_deg:.7f}, "
-                    f"{item.lon_deg:.7f}) is outside the fence: {_outside(scenario, fence)}"
-                )
-    if limits.max_flight_time_s is not None:
-        _check_endurance(scenario, missions, limits.max_flight_time_s, replan)
+    for number, item in enumerate(mission.flight_items, start=1):
+        if item.command not in POSITIONAL or item.command == MavCmd.NAV_LAND:
+            continue
+        where = f"vehicle {mission.vehicle} item {number}"
+        east, north, _ = frame.to_local(item.lat_deg, item.lon_deg)
+        distance = math.hypot(east, north)
+        text = None
+        if limits.max_alt_m is not None and item.z > limits.max_alt_m:
+            text = (
+                f"limits.max_alt_m: {where} flies at {item.z:g} m, limit "
+                f"{limits.max_alt_m:g} m: lower fleet.cruise_alt_m"
+            )
+        elif limits.max_distance_m is not None and distance > limits.max_distance_m:
+            text = (
+                f"limits.max_distance_m: {where} is {distance:,.0f} m from the base, limit "
+                f"{limits.max_distance_m:,.0f} m: {_beyond(scenario, limits.max_distance_m)}"
+            )
+        elif fence is not None and not fence.contains(Point(item.lon_deg, item.lat_deg)):
+            text = (
+                f"limits.fence_polygon: {where} at ({item.lat_deg:.7f}, "
+                f"{item.lon_deg:.7f}) is outside the fence: {_outside(scenario, fence)}"
+            )
+        if text is not None:
+            yield Breach(text, east, north)
 
 
 def _check_endurance(
@@ -107,3 +146,86 @@ def _outside(scenario: Scenario, fence: Polygon) -> str:
     if out:
         return f"sensors outside it: {', '.join(out[:10])}{' ...' if len(out) > 10 else ''}"
     return "a route between sensors inside it leaves it; widen the fence"
+
+
+# --- Re-planning in flight within the limits ---------------------------------------------------
+
+ENDURANCE = "beyond every copter's endurance (limits.max_flight_time_s)"
+
+
+@dataclass(frozen=True)
+class LimitedReplan:
+    """A re-plan whose missions keep to the scenario's limits, and what it gave up for that."""
+
+    result: Replan
+    missions: FleetMissions
+    """The new missions, in ``result.vehicles`` order."""
+    refused: tuple[tuple[int, str], ...]
+    """Orphans (sensor indices) no copter can collect within the limits, and which limit."""
+
+
+def replan_within_limits(
+    scenario: Scenario,
+    firmware: Firmware,
+    flying: Sequence[Flying],
+    orphans: Sequence[int],
+    flown_s: Sequence[float],
+) -> LimitedReplan:
+    """Re-plan ``orphans`` onto ``flying`` (each having flown ``flown_s``) so that no new
+    mission breaks a limit: a mission that flies out of the fence, too far or too high, or
+    that its copter cannot finish within what is left of ``max_flight_time_s`` as the
+    firmware flies it, gives up the orphan it took that is nearest the breach (the farthest
+    from the base, for endurance), and the re-plan is made again without it. A copter's own
+    sensors are never given up: its plan was checked against the limits before it flew.
+    """
+    problem = planning_problem(scenario, firmware)
+    limit = scenario.limits.max_flight_time_s
+    endurance = None if limit is None else [max(0.0, limit - t) for t in flown_s]
+    fence = _fence(scenario)
+    refused: dict[int, str] = {}
+    # The re-plan counts time in the paper's model, which the firmware's flight exceeds (by
+    # its braking and turns): each copter's endurance is scaled by the ratio seen, at most
+    # twice, before an orphan is given up for it.
+    scale = [1.0] * len(flying)
+    rescaled = [0] * len(flying)
+    while True:
+        model_endurance = (
+            None if endurance is None else [e * f for e, f in zip(endurance, scale, strict=True)]
+        )
+        pending = [g for g in orphans if g not in refused]
+        result = replan(problem, flying, pending, model_endurance)
+        for g in result.unreachable:
+            refused.setdefault(g, ENDURANCE)
+        missions = replan_missions(scenario, firmware, result, [f.at_m for f in flying])
+        dropped = False
+        for k, mission in enumerate(missions.missions):
+            taken = set(result.taken[k])
+            if not taken:
+                continue
+            route = sensor_order(result.legs[k])
+            blamed = False
+            for breach in _breaches(scenario, mission, fence):
+                # Blamed on the sensor of its route nearest the point: a copter's own were
+                # checked before it flew (and its own route is never given up).
+                spot = np.array([breach.east_m, breach.north_m])
+                nearest = min(route, key=lambda g: float(np.hypot(*(problem.xy_m[g] - spot))))
+                if nearest in taken and nearest not in refused:
+                    refused[nearest] = f"its visit would break {breach.text.split(':', 1)[0]}"
+                    blamed = True
+            expected_s = missions.expected_time_s[k]
+            if not blamed and endurance is not None and expected_s > endurance[k]:
+                if rescaled[k] < 2:
+                    rescaled[k] += 1
+                    scale[k] = min(scale[k], result.time_s[k] / expected_s)
+                else:
+                    far = max(taken, key=lambda g: float(np.hypot(*problem.xy_m[g])))
+                    refused[far] = ENDURANCE
+                blamed = True
+            dropped = dropped or blamed
+        if not dropped:
+            unreachable = tuple(sorted(refused))
+            return LimitedReplan(
+                replace(result, unreachable=unreachable),
+                missions,
+                tuple((g, refused[g]) for g in unreachable),
+            )

@@ -3,19 +3,21 @@ sensors from where they are, and between them collect every sensor still to coll
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ftpgcs.items import Firmware, MavCmd
+from ftpgcs.limits import ENDURANCE, replan_within_limits
 from ftpgcs.mission import planning_problem, replan_missions
 from ftpgcs.planning.evaluate import collected_mask, evaluate
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, sensor_order
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.replan import Flying, replan
 from ftpgcs.planning.solve import plan
-from ftpgcs.scenario import load_scenario
+from ftpgcs.scenario import Scenario, load_scenario
 from ftpgcs.validation import validate_mission
 
 FIELD = Path(__file__).resolve().parents[1] / "missions" / "fig7-n30-m5.toml"
@@ -160,3 +162,62 @@ def test_a_replan_becomes_missions_from_mid_air_that_pass_the_robustness_check(
         first = next(i for i in mission.flight_items if i.command == MavCmd.NAV_WAYPOINT)
         east, north, _ = scenario.frame.to_local(first.lat_deg, first.lon_deg)
         assert (east, north, first.z) == pytest.approx((f.at_m[0], f.at_m[1], h), abs=0.02)
+
+
+def _lost_second_copter(scenario: Scenario) -> tuple[list[Flying], list[int], list[float]]:
+    """Copters 1, 3, 4, 5 at the base at cruise altitude, 2 lost with all its sensors (FTPM's
+    routes: fixed by the paper, where the default planner's may change)."""
+    problem = planning_problem(scenario, Firmware.ARDUPILOT)
+    routes = [sensor_order(v.legs) for v in plan(problem, "ftpm").vehicles]
+    h = problem.fleet.cruise_alt_m
+    flying = [Flying(k + 1, (0.0, 0.0, h), tuple(r)) for k, r in enumerate(routes) if k != 1]
+    return flying, routes[1], [30.0] * len(flying)
+
+
+def test_a_replan_keeps_to_the_fence_and_names_what_it_leaves_out() -> None:
+    scenario = load_scenario(FIELD)
+    flying, orphans, flown = _lost_second_copter(scenario)
+    free = replan_within_limits(scenario, Firmware.ARDUPILOT, flying, orphans, flown)
+    assert free.refused == ()
+    # A fence short of the farthest orphan's disk: everything beyond a line across the way
+    # to it, just before its disk, is out (as if that corner were closed now).
+    problem = scenario.problem
+    far = max(orphans, key=lambda g: float(np.hypot(*problem.xy_m[g])))
+    u = problem.xy_m[far] / np.hypot(*problem.xy_m[far])
+    w = np.array([-u[1], u[0]])
+    cut_m = float(np.hypot(*problem.xy_m[far])) - problem.disk_radius_m - 1.0
+    corners_m = [a * u + b * w for a, b in ((-5e3, -5e3), (cut_m, -5e3), (cut_m, 5e3), (-5e3, 5e3))]
+    fence = tuple(scenario.frame.on_field(x, y) for x, y in corners_m)
+    fenced = replace(scenario, limits=replace(scenario.limits, fence_polygon=fence))
+    limited = replan_within_limits(fenced, Firmware.ARDUPILOT, flying, orphans, flown)
+    refused = dict(limited.refused)
+    assert far in refused and all(
+        why == "its visit would break limits.fence_polygon" for why in refused.values()
+    )
+    # Those left out reach past the cut; those wholly inside the fence are all flown.
+    along = {g: float(problem.xy_m[g] @ u) for g in orphans}
+    r = problem.disk_radius_m
+    assert all(along[g] + r > cut_m for g in refused)
+    inside = [g for g in orphans if along[g] + r < cut_m]
+    assert inside and not set(inside) & set(refused)
+    assert set(inside) <= {g for taken in limited.result.taken for g in taken}
+    assert set(limited.result.unreachable) == set(refused)
+
+
+def test_a_replan_keeps_to_the_endurance_as_the_firmware_flies_it() -> None:
+    scenario = load_scenario(FIELD)
+    flying, orphans, flown = _lost_second_copter(scenario)
+    free = replan_within_limits(scenario, Firmware.ARDUPILOT, flying, orphans, flown)
+    longest = max(free.missions.expected_time_s)
+    # What is left of the endurance after 30 s flown: 10 s less than the free re-plan needs.
+    tight = replace(
+        scenario, limits=replace(scenario.limits, max_flight_time_s=30.0 + longest - 10)
+    )
+    limited = replan_within_limits(tight, Firmware.ARDUPILOT, flying, orphans, flown)
+    assert limited.refused and all(why == ENDURANCE for _, why in limited.refused)
+    # Every copter that took an orphan keeps to what is left (one with only its own route
+    # keeps it: that was checked against the limit before it flew).
+    times = limited.missions.expected_time_s
+    took = [t for t, taken in zip(times, limited.result.taken, strict=True) if taken]
+    assert took and max(took) <= longest - 10
+    assert {g for g, _ in limited.refused} <= set(orphans)

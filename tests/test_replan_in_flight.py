@@ -4,6 +4,11 @@ over its sensors from where they are, with new missions uploaded while they fly.
 from __future__ import annotations
 
 import io
+import json
+import math
+import re
+import threading
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,22 +16,26 @@ import pytest
 
 from ftpgcs.cli import main as cli_main
 from ftpgcs.formats.waypoints import read_waypoints
+from ftpgcs.items import MavCmd
 from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
 from ftpgcs.mission import Firmware
+from ftpgcs.planning.plan import LegKind
 from ftpgcs.sim.fleet import SimFleet
 from ftpgcs.telemetry.listener import Monitor, load_plan
 from ftpgcs.telemetry.replanning import InFlightReplanner
-from ftpgcs.telemetry.state import Phase, Position, VehicleSnapshot
+from ftpgcs.telemetry.state import Phase, Position, VehicleSnapshot, fleet_data
 
 ROOT = Path(__file__).resolve().parents[1]
+SMALL = ROOT / "tests" / "data" / "small.toml"
+HOVERING = ROOT / "sitl_tests" / "data" / "e2e.toml"
 SPEEDUP = 20.0
 HOME = (-35.363262, 149.165237, 584.0)
 
 
-def _three_copters(tmp_path: Path, firmware: Firmware = Firmware.ARDUPILOT) -> Path:
-    text = (
-        (ROOT / "tests" / "data" / "small.toml").read_text().replace("vehicles = 2", "vehicles = 3")
-    )
+def _three_copters(
+    tmp_path: Path, firmware: Firmware = Firmware.ARDUPILOT, field: Path = SMALL
+) -> Path:
+    text = field.read_text().replace("vehicles = 2", "vehicles = 3")
     scenario = tmp_path / "three.toml"
     scenario.write_text(text)
     out = tmp_path / "plan"
@@ -41,28 +50,47 @@ def _fly(
     lose: dict[int, float],
     firmware: Firmware,
     back_after_s: float | None = None,
+    *,
+    land: dict[int, float] | None = None,
+    watch: Callable[[SimFleet, threading.Event], None] | None = None,
 ) -> tuple:  # type: ignore[type-arg]
+    """Fly the plan on simulated copters with faults: ``lose`` {vehicle: simulated seconds
+    from boot it goes silent}, ``land`` {vehicle: seconds into its flight it lands where it
+    is}, ``watch`` a thread given the fleet while it flies (it stops when the event is set)."""
     plan = load_plan(plan_dir)
     m = len(plan.vehicles)
     fleet = SimFleet(m, HOME, firmware=firmware, speedup=SPEEDUP, free_ports=True)
     for vehicle, after_s in lose.items():
         fleet.vehicles[vehicle - 1].mute_after_s = after_s  # simulated seconds from boot
         fleet.vehicles[vehicle - 1].mute_for_s = back_after_s
+    for vehicle, after_s in (land or {}).items():
+        fleet.vehicles[vehicle - 1].land_in_flight_s = after_s
     missions = [
         read_waypoints(plan_dir / f"vehicle-{k}.waypoints", firmware, k) for k in range(1, m + 1)
     ]
     targets = fleet_targets(fleet.gcs_urls, m)
     out = io.StringIO()
+    done = threading.Event()
     with fleet, FleetLinks(targets) as links:
         monitor = Monitor(plan, targets, tmp_path / "log", plan_dir=plan_dir, out=out)
         monitor.attach(links)
         # Lost after 15 simulated seconds of silence: the default, on the simulation's clock.
-        monitor.replanner = InFlightReplanner(plan, links, targets, lost_after_s=15.0 / SPEEDUP)
+        monitor.replanner = InFlightReplanner(
+            plan, links, targets, lost_after_s=15.0 / SPEEDUP, clock_scale=SPEEDUP
+        )
         outcomes = upload_fleet(
             targets, missions, firmware, links=links, start=True, takeoff_alt_m=60.0
         )
         assert all(o.ok for o in outcomes), [o.error for o in outcomes]
-        summary = monitor.run(timeout_s=120.0, view=True)
+        watcher = None if watch is None else threading.Thread(target=watch, args=(fleet, done))
+        if watcher is not None:
+            watcher.start()
+        try:
+            summary = monitor.run(timeout_s=120.0, view=True)
+        finally:
+            done.set()
+            if watcher is not None:
+                watcher.join()
         states = [v.state() for v in fleet.vehicles]
     return summary, out.getvalue(), states, plan
 
@@ -90,6 +118,7 @@ def test_a_copter_lost_mid_flight_leaves_its_sensors_to_the_others(
     assert not one.armed and not three.armed
     assert abs(one.relative_alt_m) < 1.0 and abs(three.relative_alt_m) < 1.0
     assert "out of the mission (silent for" in text.split("monitor ended")[1]
+    assert "vehicles landed, 1 out of the mission" in text  # the live fleet line
 
 
 def test_the_report_shows_the_re_plan_and_counts_no_data_of_the_lost_copter(
@@ -105,9 +134,35 @@ def test_the_report_shows_the_re_plan_and_counts_no_data_of_the_lost_copter(
     assert "re-plan: vehicle 2" in report and "takes over" in report
     assert "sensors' data collected" in report
     assert "the log ends mid-flight" not in report  # the lost one is accounted for
+    # The timeline: take-offs, the re-plan, the landings, in order.
+    timeline = report.split("timeline (wall-clock seconds from the first take-off):\n")[1]
+    events = [line.split(" s  ", 1)[1] for line in timeline.splitlines() if " s  " in line]
+    assert events[:3] == [f"vehicle {k} takes off" for k in (1, 2, 3)]
+    assert events[3].startswith("re-plan: vehicle 2 (silent for ")
+    assert sorted(events[4:]) == ["vehicle 1 lands at the base", "vehicle 3 lands at the base"]
+    doc = json.loads((tmp_path / "log" / "report.json").read_text())
+    [event] = doc["replan_events"]
+    assert event["lost"] == [2] and len(event["lost_at_m"][0]) == 2
+    # Where vehicle 2 was last heard: some way out from the base, on its way.
+    assert 100.0 < math.hypot(*event["lost_at_m"][0]) < 1500.0
+    tracks = dict((v, t) for v, t in event["tracks_m"])
+    assert sorted(tracks) == [1, 3] and all(t[-1] == [0.0, 0.0] for t in tracks.values())
+    # The re-planned copters are compared with their new missions' expected times.
+    by_vehicle = {v["vehicle"]: v for v in doc["vehicles"]}
+    for v, expected in event["expected_flight_s"]:
+        assert by_vehicle[v]["replanned"] and by_vehicle[v]["expected_s"] == expected
+        assert 0.9 < by_vehicle[v]["flown_over_expected"] < 1.1
+    assert not by_vehicle[2]["landed_at_base"] and by_vehicle[1]["landed_at_base"]
+    # Who collected what: vehicle 2's sensors by the others, none by vehicle 2.
+    for sensor in doc["sensors"]:
+        assert sensor["complete"] and sensor["by_vehicles"] and 2 not in sensor["by_vehicles"]
+    png = (tmp_path / "log" / "report.png").read_bytes()
+    assert png.startswith(b"\x89PNG") and len(png) > 20_000
 
 
-def test_without_a_copter_left_to_take_over_the_flight_ends_with_exit_3(tmp_path: Path) -> None:
+def test_without_a_copter_left_to_take_over_the_flight_ends_with_exit_3(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     plan_dir = _three_copters(tmp_path)
     everyone = {1: 40.0, 2: 40.0, 3: 40.0}
     summary, text, _, plan = _fly(plan_dir, tmp_path, everyone, Firmware.ARDUPILOT)
@@ -115,6 +170,9 @@ def test_without_a_copter_left_to_take_over_the_flight_ends_with_exit_3(tmp_path
     assert [v for v, _ in summary.out] == [1, 2, 3]
     assert len(summary.missing) == plan.problem.n  # every copter's data is lost with it
     assert "no copter is left in the mission to take over" in text
+    assert cli_main(["report", str(tmp_path / "log")]) == 1
+    report = capsys.readouterr().out
+    assert "not collected: " in report and "no copter is left in the mission" in report
 
 
 def test_a_copter_back_after_it_was_declared_out_is_told_to_return_to_the_base(
@@ -236,3 +294,113 @@ def test_replan_needs_watch(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         ]
     )
     assert code == 2 and "--replan acts on what --watch sees" in capsys.readouterr().err
+
+
+def test_a_copter_lost_during_its_hover_leaves_that_sensor_to_the_others(tmp_path: Path) -> None:
+    plan_dir = _three_copters(tmp_path, field=HOVERING)
+    plan = load_plan(plan_dir)
+    hover = {
+        k: leg
+        for k, v in enumerate(plan.plan.vehicles, start=1)
+        for leg in v.legs
+        if leg.kind is LegKind.HOVER and leg.hover_s > 5.0
+    }
+    vehicle, leg = next(iter(hover.items()))
+    sensor = plan.problem.sensors[leg.sensor].id
+    mission = read_waypoints(plan_dir / f"vehicle-{vehicle}.waypoints", Firmware.ARDUPILOT, vehicle)
+    loiter = next(i for i in mission.flight_items if i.command == MavCmd.NAV_LOITER_TIME)
+    muted_at: list[float] = []
+
+    def mute_mid_hover(fleet: SimFleet, done: threading.Event) -> None:
+        copter = fleet.vehicles[vehicle - 1]
+        while not done.wait(0.01):
+            state = copter.state()
+            if state.current_seq == loiter.seq and abs(state.relative_alt_m - loiter.z) < 0.3:
+                done.wait(1.0)  # 20 simulated seconds into its hover
+                copter.mute()
+                muted_at.append(state.relative_alt_m)
+                return
+
+    summary, text, _, _ = _fly(plan_dir, tmp_path, {}, Firmware.ARDUPILOT, watch=mute_mid_hover)
+    assert muted_at, "the copter never hovered"
+    assert summary.exit_code == 0, text
+    assert [v for v, _ in summary.out] == [vehicle]
+    # The half-hovered sensor's data went down with the copter: another hovers it again
+    # (FTPM may have split that hover, so it may have been ahead of another one already).
+    others = [line for line in text.splitlines() if " now collects " in line]
+    assert any(sensor in line.split(" now collects ")[1] for line in others), text
+    # Said on the simulation's clock: 15 s of it (and up to a monitor tick at 20x), not the
+    # 0.75 s of the ground station's.
+    assert re.search(rf"vehicle {vehicle} \(silent for (1[5-9]|2[0-9]) s\)", text), text
+    assert summary.missing == () and len(summary.collected) == plan.problem.n
+
+
+def test_a_copter_that_lands_early_is_out_and_its_data_with_it(tmp_path: Path) -> None:
+    plan_dir = _three_copters(tmp_path)
+    plan = load_plan(plan_dir)
+    summary, text, states, _ = _fly(plan_dir, tmp_path, {}, Firmware.ARDUPILOT, land={2: 60.0})
+    assert summary.exit_code == 0, text
+    [(vehicle, why)] = summary.out
+    assert vehicle == 2 and why.startswith("switched to LAND on its own at item "), why
+    # A landing of its own (a battery failsafe) is left to it: not told to return.
+    assert "told to return" not in text
+    assert "vehicle 2 (sysid 2): out of the mission" in text, text
+    assert "its data is lost with it" in text
+    assert not states[1].armed and states[1].relative_alt_m < 1.0  # down, away from the base
+    assert summary.missing == () and len(summary.collected) == plan.problem.n
+
+
+def test_two_copters_lost_one_after_the_other_leave_everything_to_the_third(
+    tmp_path: Path,
+) -> None:
+    plan_dir = _three_copters(tmp_path)
+    plan = load_plan(plan_dir)
+    summary, text, states, _ = _fly(plan_dir, tmp_path, {2: 50.0, 3: 110.0}, Firmware.ARDUPILOT)
+    assert summary.exit_code == 0, text
+    assert [v for v, _ in summary.out] == [2, 3]
+    heads = [line for line in summary.replans if line.startswith("re-plan: ")]
+    assert [h.split(" (")[0] for h in heads] == ["re-plan: vehicle 2", "re-plan: vehicle 3"]
+    assert summary.missing == () and len(summary.collected) == plan.problem.n
+    # Vehicle 1 alone landed at the base with every sensor's data.
+    one = summary.vehicles[0]
+    assert one.landed and sorted(one.sensors) == sorted(s.id for s in plan.problem.sensors)
+    assert not states[0].armed
+
+
+def test_a_copter_that_cannot_take_its_new_mission_is_sent_home_and_re_planned_for(
+    tmp_path: Path,
+) -> None:
+    plan_dir = _three_copters(tmp_path)
+    plan = load_plan(plan_dir)
+    # Vehicle 3 goes silent just before vehicle 2 is declared out: its re-plan's upload fails.
+    summary, text, _, _ = _fly(plan_dir, tmp_path, {2: 50.0, 3: 60.0}, Firmware.ARDUPILOT)
+    assert summary.exit_code == 0, text
+    assert [v for v, _ in summary.out] == [2, 3]
+    assert dict(summary.out)[3] == "its new mission could not be put on board", text
+    assert any(line.startswith("  FAILED: vehicle 3: ") for line in summary.replans)
+    heads = [line for line in summary.replans if line.startswith("re-plan: ")]
+    assert len(heads) == 2 and heads[1].startswith("re-plan: vehicle 3 (its new mission"), heads
+    assert summary.missing == () and len(summary.collected) == plan.problem.n
+
+
+def test_data_counts_on_a_copter_in_the_mission_or_landed_at_the_base() -> None:
+    flying = _snapshot(collected=(1.0, 0.0, 0.0, 0.0))
+    at_base = Position(-35.36, 149.16, 0.0, 3.0, 4.0, 0.0, 0.0, 0.0, 40.0)
+    home = _snapshot(
+        vehicle=2,
+        collected=(0.0, 2.0, 0.0, 0.0),
+        out="switched to RTL on its own at item 3/7",
+        landed_and_disarmed=True,
+        armed=False,
+        position=at_base,
+    )
+    lost = _snapshot(vehicle=3, collected=(0.0, 0.0, 3.0, 0.0), out="silent for 20 s")
+    away = _snapshot(
+        vehicle=4,
+        collected=(0.0, 0.0, 0.0, 4.0),
+        out="switched to LAND on its own at item 3/7",
+        landed_and_disarmed=True,
+        armed=False,
+    )
+    assert [s.data_kept for s in (flying, home, lost, away)] == [True, True, False, False]
+    assert list(fleet_data([flying, home, lost, away], 4)) == [1.0, 2.0, 0.0, 0.0]

@@ -599,6 +599,9 @@ class SimVehicle:
         self.mute_after_s = mute_after_s
         self.lose_in_flight_s: float | None = None
         """Silent for good this many simulated seconds after it armed (None: never)."""
+        self.land_in_flight_s: float | None = None
+        """Lands where it is this many simulated seconds after it armed, in LAND mode, as a
+        battery failsafe makes it (None: never)."""
         self._armed_at_s: float | None = None
         self.mute_for_s = mute_for_s
         self.telemetry_hz = float(telemetry_hz)
@@ -788,15 +791,17 @@ class SimVehicle:
                 next_pos = next_slow = 0.0
                 last_landed = self._copter.landed_state
                 continue
-            if self.lose_in_flight_s is not None:
-                # Lost for good this long after it armed (``ftpgcs demo --lose-vehicle``).
-                if self._armed_at_s is None and self._copter.armed:
-                    self._armed_at_s = self._sim_now()
-                if (
-                    self._armed_at_s is not None
-                    and self._sim_now() - self._armed_at_s >= self.lose_in_flight_s
-                ):
+            if self._armed_at_s is None and self._copter.armed:
+                self._armed_at_s = self._sim_now()
+            armed_for_s = None if self._armed_at_s is None else self._sim_now() - self._armed_at_s
+            if armed_for_s is not None:
+                # Faults on the vehicle's flight clock (``ftpgcs demo --lose-vehicle``).
+                if self.lose_in_flight_s is not None and armed_for_s >= self.lose_in_flight_s:
                     self._muted = True
+                if self.land_in_flight_s is not None and armed_for_s >= self.land_in_flight_s:
+                    self.land_in_flight_s = None
+                    with self._lock:
+                        self._failsafe_land()
             if self.mute_after_s is not None and self._sim_now() >= self.mute_after_s:
                 # The window mutes once: after it, mute() and unmute() rule again.
                 quiet_s = math.inf if self.mute_for_s is None else self.mute_for_s
@@ -1272,6 +1277,13 @@ class SimVehicle:
                 copter.hold()
         else:
             copter.hold()
+
+    def _failsafe_land(self) -> None:
+        """Switch to the firmware's LAND mode of its own, where it is (lock held)."""
+        if self.firmware is Flavour.ARDUPILOT:
+            self._set_copter_mode(int(CopterMode.LAND))
+        else:
+            self._set_px4_mode(Px4Mode.LAND)
 
     def _in_mission_mode(self) -> bool:
         if self.firmware is Flavour.ARDUPILOT:

@@ -44,7 +44,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
@@ -66,12 +66,12 @@ from ftpgcs.telemetry.state import (
     VehicleSnapshot,
     VehicleState,
     collected_sensors,
-    fleet_collected,
+    fleet_data,
 )
 from ftpgcs.telemetry.view import LiveView, flown_text
 
 if TYPE_CHECKING:
-    from ftpgcs.telemetry.replanning import InFlightReplanner
+    from ftpgcs.telemetry.replanning import InFlightReplanner, ReplanEvent
 
 LOGGED_TYPES = HANDLED_TYPES | {"COMMAND_ACK", "MISSION_ACK", "HOME_POSITION"}
 CSV_COLUMNS = (
@@ -285,6 +285,9 @@ class VehicleSummary:
     """Lost (silent longer than the monitor's threshold) when the monitor ended."""
     gaps: tuple[SilentGap, ...] = ()
     """Silences it came back from."""
+    data_kept: bool = True
+    """Whether its data counts (state.data_kept): False for a vehicle out of the mission
+    that did not land at the base."""
 
 
 @dataclass(frozen=True)
@@ -344,6 +347,8 @@ class MonitorSummary:
     """Vehicles declared out of the mission, and why; their data is not counted."""
     replans: tuple[str, ...] = ()
     """What each re-plan did, as said on screen."""
+    replan_events: tuple[ReplanEvent, ...] = ()
+    """The same, as data: when, where the lost were, the new tracks and times."""
 
     @property
     def exit_code(self) -> int:
@@ -384,7 +389,8 @@ def format_summary(summary: MonitorSummary) -> str:
     for v in summary.vehicles:
         head = f"vehicle {v.vehicle} (sysid {v.sysid}): "
         if v.vehicle in out:
-            lines.append(head + f"out of the mission ({out[v.vehicle]}); its data is lost with it")
+            fate = "landed at the base with its data" if v.data_kept else "its data is lost with it"
+            lines.append(head + f"out of the mission ({out[v.vehicle]}); {fate}")
             continue
         if not v.counts:
             lines.append(head + "empty mission, not flown")
@@ -697,7 +703,10 @@ class Monitor:
     def snapshots(self) -> list[VehicleSnapshot]:
         with self._lock:
             now_s = self.now()
-            return [state.snapshot(now_s) for state in self.states.values()]
+            return [
+                replace(state.snapshot(now_s), out=self._out.get(vehicle))
+                for vehicle, state in self.states.items()
+            ]
 
     def poll(self) -> bool:
         """One tick: flush, ask newly heard vehicles for telemetry; True once all have landed."""
@@ -845,9 +854,7 @@ class Monitor:
             out = dict(self._out)
         problem = self.plan.problem
         ids = tuple(s.id for s in problem.sensors)
-        # A vehicle out of the mission has its data on board: lost with it.
-        kept = [s.collected for s in snaps if s.vehicle not in out]
-        total = fleet_collected(kept, problem.n)
+        total = fleet_data(snaps, problem.n)
         done = set(collected_sensors(total, problem.data))
         fraction = tuple(float(min(1.0, t / v)) for t, v in zip(total, problem.data, strict=True))
         vehicles = []
@@ -873,6 +880,7 @@ class Monitor:
                     expected_s=snap.expected_s,
                     lost=snap.lost,
                     gaps=tuple(self._silent_gap(g) for g in snap.gaps),
+                    data_kept=snap.data_kept,
                 )
             )
             quiet = snap.silent_s is None or snap.lost
@@ -881,6 +889,7 @@ class Monitor:
         with self._lock:
             errors = tuple(self.errors)
             failure = self.log_failure
+        events = tuple(self.replanner.replans) if self.replanner is not None else ()
         return MonitorSummary(
             vehicles=tuple(vehicles),
             sensor_ids=ids,
@@ -899,11 +908,8 @@ class Monitor:
             unlogged_s=0.0 if failure is None else max(0.0, self.now() - failure.at_s),
             replanning=self.replanner is not None,
             out=tuple(sorted(out.items())),
-            replans=tuple(
-                line
-                for event in (self.replanner.replans if self.replanner else [])
-                for line in event.lines()
-            ),
+            replans=tuple(line for event in events for line in event.lines()),
+            replan_events=events,
         )
 
     def _silent_gap(self, gap: LinkGap) -> SilentGap:

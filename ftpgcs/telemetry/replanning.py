@@ -9,18 +9,22 @@ decides that one is out of the mission when it
 - flies in a return or land mode of its own before reaching its mission's landing (a battery
   failsafe, a pilot who took over).
 
-Its data is on board, so it is lost with it: the sensors still to collect are those whose
-data is not on a copter still flying or landed at the base, by the same estimate the live
-view shows (``DataTally``). They are re-planned (planning/replan.py) onto the copters still
-flying, from where each is now: each keeps the rest of its own route unless moving part of
-it is better, within what is left of ``max_flight_time_s``. The new missions
-(mission.replan_missions: no take-off, straight to the cruise altitude where the copter is)
-are uploaded to the flying copters, verified by download, and each is set to its first item
-(MISSION_SET_CURRENT): both ArduPilot and PX4 take an upload in AUTO and fly on.
+Its data is on board, so it counts only once it is at the base (state.data_kept): the
+sensors still to collect are those whose data is not on a copter still in the mission or
+landed at the base, by the same estimate the live view shows (``DataTally``). They are
+re-planned (planning/replan.py) onto the copters still flying, from where each is now: each
+keeps the rest of its own route unless moving part of it is better, within the scenario's
+limits (limits.replan_within_limits: fence, distance, altitude, and what is left of
+``max_flight_time_s`` as the firmware flies it). The new missions (mission.replan_missions:
+no take-off, straight to the cruise altitude where the copter is) are uploaded to the flying
+copters, verified by download, and each is set to its first item (MISSION_SET_CURRENT): both
+ArduPilot and PX4 take an upload in AUTO and fly on. A copter whose upload fails holds an
+unknown mission: it is told to return to the base, declared out, and the rest re-planned.
 
-A vehicle heard again after it was declared out is told to return to the base (it is not
-given its old mission back: others have its sensors now). Everything is said on screen and
-kept in ``replans``, which the summary and ``summary.json`` carry.
+A vehicle heard again after it was declared out for silence is told to return to the base
+(it is not given its old mission back: others have its sensors now); one out for a landing
+or return of its own is left to it. Everything is said on screen and kept in ``replans``
+(ReplanEvent), which the summary, ``summary.json`` and the flight report carry.
 """
 
 from __future__ import annotations
@@ -29,41 +33,58 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import FtpgcsError
+from ftpgcs.limits import replan_within_limits
 from ftpgcs.link.commands import send_command
 from ftpgcs.link.fleet import FleetLinks, VehicleTarget, upload_fleet
 from ftpgcs.link.transport import AUTOPILOT_COMPID, encoder, mavlink
-from ftpgcs.mission import planning_problem, replan_missions
 from ftpgcs.planning.evaluate import collected_mask
-from ftpgcs.planning.plan import sensor_order
-from ftpgcs.planning.replan import Flying, replan
-from ftpgcs.telemetry.state import LOST_AFTER_S, PlannedFleet, PlannedVehicle, VehicleSnapshot
+from ftpgcs.planning.plan import Leg, sensor_order
+from ftpgcs.planning.replan import Flying
+from ftpgcs.telemetry.state import (
+    LOST_AFTER_S,
+    PlannedFleet,
+    PlannedVehicle,
+    Position,
+    VehicleSnapshot,
+    data_kept,
+    fleet_collected,
+)
 
 if TYPE_CHECKING:
     from ftpgcs.telemetry.listener import Monitor
 
-LANDED_AWAY_M = 10.0
-"""A copter landed further than this from the base did not land at the base."""
+Xy = tuple[float, float]
 
 
 @dataclass(frozen=True)
 class ReplanEvent:
-    """One re-plan, as said on screen and kept in summary.json."""
+    """One re-plan, as said on screen and kept in summary.json (the report draws it)."""
 
     at_s: float
     """Monitor seconds."""
+    at_wall_s: float
     lost: tuple[int, ...]
     reasons: tuple[str, ...]
+    lost_at_m: tuple[Xy | None, ...]
+    """Where each lost vehicle was last heard (east, north of the base; None: never)."""
     moved: tuple[tuple[int, tuple[str, ...]], ...]
     """(vehicle, sensor ids it took over)."""
     routes: tuple[tuple[int, tuple[str, ...]], ...]
     """(vehicle, every sensor its new mission collects, in order)."""
     expected_s: tuple[tuple[int, float], ...]
     """(vehicle, its new mission's expected time from now, as the firmware flies it)."""
-    unreachable: tuple[str, ...]
+    expected_flight_s: tuple[tuple[int, float], ...]
+    """(vehicle, its whole flight's expected time from the take-off, with the new mission)."""
+    paper_flight_s: tuple[tuple[int, float], ...]
+    """(vehicle, the same in the paper's model: constant speeds)."""
+    tracks_m: tuple[tuple[int, tuple[Xy, ...]], ...]
+    """(vehicle, its new mission's track from where it was: east, north of the base)."""
+    unreachable: tuple[tuple[str, str], ...]
+    """(sensor id, why) for the sensors that stay uncollected."""
     failed: tuple[str, ...]
     """Vehicles whose new mission could not be put on board, and why."""
     seconds: float
@@ -82,18 +103,54 @@ class ReplanEvent:
         times = ", ".join(f"vehicle {v} in {t:.0f} s" for v, t in self.expected_s)
         if times:
             out.append(f"  expected landings: {times} (verified on board in {self.seconds:.1f} s)")
-        if self.unreachable and not self.expected_s:
-            out.append(
-                f"  no copter is left in the mission to take over: {', '.join(self.unreachable)} "
-                "stay uncollected"
-            )
-        elif self.unreachable:
-            out.append(
-                f"  no copter can reach {', '.join(self.unreachable)} within its endurance: "
-                "they stay uncollected"
-            )
+        if self.unreachable and not self.routes:
+            names = ", ".join(i for i, _ in self.unreachable)
+            out.append(f"  no copter is left in the mission to take over: {names} stay uncollected")
+        else:
+            for why in dict.fromkeys(why for _, why in self.unreachable):
+                names = ", ".join(i for i, w in self.unreachable if w == why)
+                out.append(f"  {names} stay uncollected: {why}")
         out += [f"  FAILED: {why}" for why in self.failed]
         return out
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> ReplanEvent:
+        """Read back what ``dataclasses.asdict`` and JSON made of one (summary.json)."""
+
+        def pairs(key: str) -> tuple[tuple[int, Any], ...]:
+            return tuple((int(v), x) for v, x in doc[key])
+
+        return cls(
+            at_s=float(doc["at_s"]),
+            at_wall_s=float(doc["at_wall_s"]),
+            lost=tuple(int(v) for v in doc["lost"]),
+            reasons=tuple(str(r) for r in doc["reasons"]),
+            lost_at_m=tuple(
+                None if p is None else (float(p[0]), float(p[1])) for p in doc["lost_at_m"]
+            ),
+            moved=tuple((v, tuple(map(str, ids))) for v, ids in pairs("moved")),
+            routes=tuple((v, tuple(map(str, ids))) for v, ids in pairs("routes")),
+            expected_s=tuple((v, float(t)) for v, t in pairs("expected_s")),
+            expected_flight_s=tuple((v, float(t)) for v, t in pairs("expected_flight_s")),
+            paper_flight_s=tuple((v, float(t)) for v, t in pairs("paper_flight_s")),
+            tracks_m=tuple(
+                (v, tuple((float(e), float(n)) for e, n in track)) for v, track in pairs("tracks_m")
+            ),
+            unreachable=tuple((str(i), str(why)) for i, why in doc["unreachable"]),
+            failed=tuple(str(f) for f in doc["failed"]),
+            seconds=float(doc["seconds"]),
+        )
+
+
+def _track(legs: Sequence[Leg]) -> tuple[Xy, ...]:
+    """The horizontal track of ``legs``: where each starts, and where the last ends."""
+    points: list[Xy] = []
+    for leg in legs:
+        for p in (leg.start, leg.end):
+            xy = (round(float(p[0]), 2), round(float(p[1]), 2))
+            if not points or points[-1] != xy:
+                points.append(xy)
+    return tuple(points)
 
 
 @dataclass
@@ -115,6 +172,7 @@ class InFlightReplanner:
         self._routes = {
             k: sensor_order(vehicle.legs) for k, vehicle in enumerate(self.plan.plan.vehicles, 1)
         }
+        # Vehicles declared out for their silence, and when they were last heard then.
         self._last_heard_when_out: dict[int, float] = {}
 
     # -- deciding -------------------------------------------------------------------------
@@ -125,7 +183,7 @@ class InFlightReplanner:
             return None
         if snap.landed_and_disarmed:
             here = snap.position
-            if here is not None and math.hypot(here.east_m, here.north_m) > LANDED_AWAY_M:
+            if here is not None and not snap.landed_at_base:
                 distance = math.hypot(here.east_m, here.north_m)
                 return f"landed {distance:,.0f} m from the base"
             return None
@@ -141,12 +199,18 @@ class InFlightReplanner:
     def tick(self, monitor: Monitor) -> None:
         """Look for vehicles newly out (re-plan for them) and lost ones back (send them home)."""
         snaps = {s.vehicle: s for s in monitor.snapshots()}
-        for vehicle in sorted(self.out):
+        for vehicle in sorted(self._last_heard_when_out):
             snap = snaps[vehicle]
-            # Heard since it was declared out, and still in the air: back from the silence.
+            # Heard since it was declared out silent, and still in the air: back from the
+            # silence. (One out for a landing or a return of its own is left to it: a battery
+            # failsafe knows better than the ground station.)
             back = (snap.last_heard_s or 0.0) > self._last_heard_when_out[vehicle]
             if back and not snap.landed_and_disarmed and vehicle not in self.told_home:
-                self._send_home(vehicle)
+                self._send_home(
+                    vehicle,
+                    f"vehicle {vehicle} is heard again after it was declared out: told to "
+                    "return to the base (its sensors are with the others now)",
+                )
         new = {}
         for vehicle, snap in snaps.items():
             if vehicle in self.out:
@@ -154,90 +218,111 @@ class InFlightReplanner:
             why = self.reason_out(snap)
             if why is not None:
                 new[vehicle] = why
+        # A round whose uploads fail leaves those copters out too, and re-plans again.
+        while new:
+            self._declare_out(monitor, snaps, new)
+            try:
+                failed = self._replan(monitor, snaps, new)
+            except FtpgcsError as error:
+                # The monitor must go on following the fleet whatever a re-plan meets.
+                for line in (
+                    f"re-plan for vehicle {', '.join(map(str, new))} failed: {error}",
+                    "  the others fly on with the missions they have",
+                ):
+                    self.say(line)
+                return
+            new = {}
+            for vehicle in failed:
+                # What is on board after a failed upload is unknown: home is known.
+                self._send_home(
+                    vehicle,
+                    f"vehicle {vehicle} could not take its new mission: told to return to the "
+                    "base, its sensors are re-planned",
+                )
+                new[vehicle] = "its new mission could not be put on board"
+            snaps = {s.vehicle: s for s in monitor.snapshots()}
+
+    def _declare_out(
+        self, monitor: Monitor, snaps: dict[int, VehicleSnapshot], new: dict[int, str]
+    ) -> None:
+        for vehicle in new:
+            snap = snaps[vehicle]
+            if snap.silent_s is not None and snap.silent_s > self.lost_after_s:
                 self._last_heard_when_out[vehicle] = snap.last_heard_s or 0.0
-        if not new:
-            return
         self.out.update(new)
         monitor.set_out(self.out)
-        try:
-            self._replan(monitor, snaps, new)
-        except FtpgcsError as error:
-            # The monitor must go on following the fleet whatever a re-plan meets.
-            for line in (
-                f"re-plan for vehicle {', '.join(map(str, new))} failed: {error}",
-                "  the others fly on with the missions they have",
-            ):
-                self.say(line)
 
-    def _send_home(self, vehicle: int) -> None:
+    def _send_home(self, vehicle: int, said: str) -> None:
         target = next(t for t in self.targets if t.vehicle == vehicle)
         self.told_home.add(vehicle)
         try:
             send_command(self.links.link(target), mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
-            self.say(
-                f"vehicle {vehicle} is heard again after it was declared out: told to return "
-                "to the base (its sensors are with the others now)"
-            )
+            self.say(said)
         except FtpgcsError as error:
-            self.say(f"vehicle {vehicle} is heard again, but would not return to the base: {error}")
+            self.say(f"vehicle {vehicle} would not return to the base: {error}")
 
     # -- re-planning ----------------------------------------------------------------------
 
     def _replan(
         self, monitor: Monitor, snaps: dict[int, VehicleSnapshot], new: dict[int, str]
-    ) -> None:
+    ) -> dict[int, str]:
+        """Re-plan for the vehicles ``new``ly out; the copters whose upload failed, and why."""
         started = time.monotonic()
         scenario, firmware = self.plan.scenario, self.plan.firmware
-        problem = planning_problem(scenario, firmware)
+        problem = self.plan.problem
         ids = [s.id for s in problem.sensors]
-        kept = [0.0] * problem.n
-        for vehicle, snap in snaps.items():
-            if vehicle in self.out:
-                continue  # its data is on board, lost with it
-            for i, amount in enumerate(snap.collected):
-                kept[i] += amount
+        # Data on a copter out of the mission counts only once it is at the base.
+        kept = fleet_collected(
+            (s.collected for v, s in snaps.items() if data_kept(v in self.out, s.landed_at_base)),
+            problem.n,
+        )
         done = collected_mask(kept, problem.data)
-        flying_snaps = [
-            snap
-            for vehicle, snap in sorted(snaps.items())
-            if vehicle not in self.out
-            and snap.flew
-            and not snap.landed_and_disarmed
-            and snap.position is not None
-        ]
         flying = [
             Flying(
                 snap.vehicle,
                 (snap.position.east_m, snap.position.north_m, snap.position.up_m),
                 tuple(i for i in self._routes.get(snap.vehicle, []) if not done[i]),
             )
-            for snap in flying_snaps
-            if snap.position is not None  # (as filtered above: for the type checker)
+            for vehicle, snap in sorted(snaps.items())
+            if vehicle not in self.out
+            and snap.flew
+            and not snap.landed_and_disarmed
+            and snap.position is not None
         ]
         ahead = {i for f in flying for i in f.ahead}
         orphans = [i for i in range(problem.n) if not done[i] and i not in ahead]
-        lost, reasons = tuple(new), tuple(new.values())
-        if not flying:
-            self._record(
-                ReplanEvent(
-                    monitor.now(),
-                    lost,
-                    reasons,
-                    (),
-                    (),
-                    (),
-                    tuple(ids[i] for i in orphans),
-                    (),
-                    time.monotonic() - started,
-                )
+        lost = tuple(new)
+        lost_at = tuple(_xy(snaps[v].position) for v in lost)
+
+        def record(**fields: Any) -> None:
+            defaults: dict[str, Any] = dict(
+                moved=(),
+                routes=(),
+                expected_s=(),
+                expected_flight_s=(),
+                paper_flight_s=(),
+                tracks_m=(),
+                failed=(),
             )
-            return
-        limit = scenario.limits.max_flight_time_s
-        endurance = (
-            None if limit is None else [max(0.0, limit - snaps[f.vehicle].flown_s) for f in flying]
-        )
-        result = replan(problem, flying, orphans, endurance)
-        missions = replan_missions(scenario, firmware, result, [f.at_m for f in flying])
+            event = ReplanEvent(
+                at_s=monitor.now(),
+                at_wall_s=time.time(),
+                lost=lost,
+                reasons=tuple(new.values()),
+                lost_at_m=lost_at,
+                seconds=time.monotonic() - started,
+                **(defaults | fields),
+            )
+            self.replans.append(event)
+            for line in event.lines():
+                self.say(line)
+
+        if not flying:
+            record(unreachable=tuple((ids[i], "no copter is left in the mission") for i in orphans))
+            return {}
+        flown = [snaps[f.vehicle].flown_s for f in flying]
+        limited = replan_within_limits(scenario, firmware, flying, orphans, flown)
+        result, missions = limited.result, limited.missions
         by_vehicle = {t.vehicle: t for t in self.targets}
         outcomes = upload_fleet(
             [by_vehicle[f.vehicle] for f in flying],
@@ -245,51 +330,47 @@ class InFlightReplanner:
             firmware,
             links=self.links,
         )
-        failed = []
-        for outcome, mission, expected_s in zip(
-            outcomes, missions.missions, missions.expected_time_s, strict=True
+        failed: dict[int, str] = {}
+        for row, (outcome, mission, expected_s) in enumerate(
+            zip(outcomes, missions.missions, missions.expected_time_s, strict=True)
         ):
             if not outcome.ok:
-                failed.append(f"vehicle {outcome.vehicle}: {outcome.error}")
+                failed[outcome.vehicle] = str(outcome.error)
                 continue
             first = mission.flight_items[0].seq
             link = self.links.link(by_vehicle[outcome.vehicle])
             link.send(encoder.mission_set_current_encode(link.sysid, AUTOPILOT_COMPID, first))
-            row = result.vehicles.index(outcome.vehicle)
             route = sensor_order(result.legs[row])
             # Times from the take-off, as the view compares them with the time flown.
-            flown_s = snaps[outcome.vehicle].flown_s
             planned = PlannedVehicle.from_mission(
-                mission, scenario.frame, flown_s + result.time_s[row], route, flown_s + expected_s
+                mission,
+                scenario.frame,
+                flown[row] + result.time_s[row],
+                route,
+                flown[row] + expected_s,
             )
             monitor.replace_mission(outcome.vehicle, planned)
             self._routes[outcome.vehicle] = route
-        moved = tuple(
-            (v, tuple(ids[i] for i in taken))
-            for v, taken in zip(result.vehicles, result.taken, strict=True)
+        ok = [row for row, o in enumerate(outcomes) if o.ok]
+        record(
+            moved=tuple((result.vehicles[k], tuple(ids[i] for i in result.taken[k])) for k in ok),
+            routes=tuple(
+                (result.vehicles[k], tuple(ids[i] for i in sensor_order(result.legs[k])))
+                for k in ok
+            ),
+            expected_s=tuple((result.vehicles[k], missions.expected_time_s[k]) for k in ok),
+            expected_flight_s=tuple(
+                (result.vehicles[k], flown[k] + missions.expected_time_s[k]) for k in ok
+            ),
+            paper_flight_s=tuple((result.vehicles[k], flown[k] + result.time_s[k]) for k in ok),
+            tracks_m=tuple((result.vehicles[k], _track(result.legs[k])) for k in ok),
+            unreachable=tuple((ids[g], why) for g, why in limited.refused),
+            failed=tuple(failed.values()),
         )
-        expected = tuple(
-            (m.vehicle, t) for m, t in zip(missions.missions, missions.expected_time_s, strict=True)
-        )
-        routes = tuple(
-            (v, tuple(ids[i] for i in sensor_order(legs)))
-            for v, legs in zip(result.vehicles, result.legs, strict=True)
-        )
-        self._record(
-            ReplanEvent(
-                monitor.now(),
-                lost,
-                reasons,
-                moved,
-                routes,
-                expected,
-                tuple(ids[i] for i in result.unreachable),
-                tuple(failed),
-                time.monotonic() - started,
-            )
-        )
+        return failed
 
-    def _record(self, event: ReplanEvent) -> None:
-        self.replans.append(event)
-        for line in event.lines():
-            self.say(line)
+
+def _xy(position: Position | None) -> Xy | None:
+    if position is None:
+        return None
+    return (round(position.east_m, 2), round(position.north_m, 2))

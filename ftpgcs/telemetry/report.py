@@ -21,7 +21,7 @@ import json
 import math
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,15 +37,25 @@ from ftpgcs.formats.atomic import write_bytes, write_text
 from ftpgcs.formats.plot import track_points, vehicle_colour
 from ftpgcs.geodesy import LocalFrame
 from ftpgcs.telemetry.listener import CSV_COLUMNS, clock_text, load_plan
-from ftpgcs.telemetry.state import MAX_GAP_S, DataTally, PlannedFleet, collected_sensors
+from ftpgcs.telemetry.replanning import ReplanEvent
+from ftpgcs.telemetry.state import (
+    LANDED_AWAY_M,
+    MAX_GAP_S,
+    DataTally,
+    PlannedFleet,
+    collected_sensors,
+    data_kept,
+)
 
 FORMAT = "ftpgcs-flight-report"
-VERSION = 3
+VERSION = 4
 """2: ``expected_s``, ``paper_model_s``, ``flown_over_expected``, ``flown_over_paper_model``
 and ``compared_with`` per vehicle, in place of 1's ``flown_over_planned`` (against the paper
 model); ``planned_s`` stays, the paper model's time as in 1. 3 adds, per vehicle, ``gaps``
 (``from_wall_s``, ``seconds``) and ``ends_mid_flight``, and ``log_ended`` (how the monitor
-ended its log: "cleanly", or why not)."""
+ended its log: "cleanly", or why not). 4 adds, per vehicle, ``took_off_wall_s``,
+``landed_wall_s``, ``landed_at_base`` and ``replanned``, per sensor ``by_vehicles`` and
+``why_not``, and ``replan_events`` (summary.json's)."""
 _DPI = 100
 _DONE_FACE, _DONE_EDGE = "#dcefdc", "#7fbf7f"
 _SHORT_FACE, _SHORT_EDGE = "#f8dcdc", "#d98c8c"
@@ -78,6 +88,8 @@ class FlightLog:
     out: tuple[tuple[int, str], ...] = ()
     replans: tuple[str, ...] = ()
     """The re-plans in flight, from summary.json (``--replan``)."""
+    events: tuple[ReplanEvent, ...] = ()
+    """The same, as data."""
 
 
 @dataclass(frozen=True)
@@ -111,6 +123,13 @@ class FlownVehicle:
     gaps: tuple[Gap, ...] = ()
     last_wall_s: float | None = None
     """The time of its last sample."""
+    took_off_wall_s: float | None = None
+    landed_wall_s: float | None = None
+    landed_at_base: bool = False
+    """Landed within LANDED_AWAY_M of the base."""
+    replanned: bool = False
+    """Its mission was replaced in flight: ``expected_s`` and ``planned_s`` are the new
+    mission's, from the take-off."""
 
     @property
     def ends_mid_flight(self) -> bool:
@@ -138,6 +157,10 @@ class SensorOutcome:
     collected: float
     fraction: float
     complete: bool
+    by: tuple[int, ...] = ()
+    """The vehicles whose counted data from it is in ``collected``."""
+    why: str = ""
+    """For one not complete, what a re-plan said of it ("" when none did)."""
 
 
 @dataclass(frozen=True)
@@ -151,6 +174,7 @@ class FlightReport:
     """Vehicles declared out of the mission in flight, and why (their data is not counted)."""
     replans: tuple[str, ...] = ()
     """What each re-plan did, as the monitor said it."""
+    events: tuple[ReplanEvent, ...] = ()
 
     @property
     def missing(self) -> tuple[str, ...]:
@@ -218,18 +242,26 @@ def read_log(log_dir: Path) -> FlightLog:
     samples = tuple(read_samples(log_dir / f"vehicle-{v.vehicle}.csv") for v in plan.vehicles)
     tracks = tuple(_local(plan.frame, s) for s in samples)
     summary = log_dir / "summary.json"
-    out, replans = _replans(summary)
-    return FlightLog(log_dir, plan, samples, tracks, _how_it_ended(summary), out, replans)
+    out, replans, events = _replans(summary)
+    return FlightLog(log_dir, plan, samples, tracks, _how_it_ended(summary), out, replans, events)
 
 
-def _replans(path: Path) -> tuple[tuple[tuple[int, str], ...], tuple[str, ...]]:
-    """summary.json's vehicles out of the mission and re-plan lines (none if it has none)."""
+def _replans(
+    path: Path,
+) -> tuple[tuple[tuple[int, str], ...], tuple[str, ...], tuple[ReplanEvent, ...]]:
+    """summary.json's vehicles out of the mission, re-plan lines and events (none if it has
+    none; the events alone are dropped from one too old or damaged to have them whole)."""
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
         out = tuple((int(v), str(why)) for v, why in doc.get("out", []))
-        return out, tuple(str(line) for line in doc.get("replans", []))
+        lines = tuple(str(line) for line in doc.get("replans", []))
     except (OSError, UnicodeDecodeError, ValueError, TypeError, AttributeError):
-        return (), ()
+        return (), (), ()
+    try:
+        events = tuple(ReplanEvent.from_json(e) for e in doc.get("replan_events", []))
+    except (KeyError, ValueError, TypeError, AttributeError, IndexError):
+        events = ()
+    return out, lines, events
 
 
 def _how_it_ended(path: Path) -> str:
@@ -283,12 +315,22 @@ def _local(frame: LocalFrame, samples: Sequence[Sample]) -> np.ndarray:
     return np.array(points, dtype=float)
 
 
-def _flight_time(samples: Sequence[Sample]) -> tuple[float, bool, bool, str]:
-    """(flown_s, flew, landed, clock): first armed sample in the air to the first one after
-    it that is down and disarmed (or to the last sample, if it never landed)."""
+@dataclass(frozen=True)
+class _Flight:
+    flown_s: float = 0.0
+    flew: bool = False
+    landed: bool = False
+    clock: str = ""
+    took_off_wall_s: float | None = None
+    landed_wall_s: float | None = None
+
+
+def _flight(samples: Sequence[Sample]) -> _Flight:
+    """First armed sample in the air to the first one after it that is down and disarmed
+    (or to the last sample, if it never landed)."""
     start = next((k for k, s in enumerate(samples) if s.armed and s.in_air), None)
     if start is None:
-        return 0.0, False, False, ""
+        return _Flight()
     end = next(
         (
             k
@@ -297,12 +339,14 @@ def _flight_time(samples: Sequence[Sample]) -> tuple[float, bool, bool, str]:
         ),
         None,
     )
-    landed = end is not None
     last = samples[end if end is not None else -1]
     first = samples[start]
+    landed_wall = last.wall_s if end is not None else None
     if first.boot_s is not None and last.boot_s is not None and last.boot_s >= first.boot_s:
-        return last.boot_s - first.boot_s, True, landed, "vehicle"
-    return max(0.0, last.mono_s - first.mono_s), True, landed, "ground station"
+        flown, clock = last.boot_s - first.boot_s, "vehicle"
+    else:
+        flown, clock = max(0.0, last.mono_s - first.mono_s), "ground station"
+    return _Flight(flown, True, end is not None, clock, first.wall_s, landed_wall)
 
 
 def flight_report(log: FlightLog) -> FlightReport:
@@ -312,30 +356,43 @@ def flight_report(log: FlightLog) -> FlightReport:
         tally = DataTally(problem)
         for s, p in zip(samples, points, strict=True):
             tally.add(p, s.boot_s, s.mono_s)
-        flown_s, flew, landed, clock = _flight_time(samples)
+        flight = _flight(samples)
         distance = float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+        at_base = flight.landed and math.hypot(*points[-1, :2]) <= LANDED_AWAY_M
+        # The last re-plan that gave it a new mission sets what its flight is compared with.
+        planned_s, expected_s = planned.planned_time_s, planned.expected_time_s
+        replanned = False
+        for event in log.events:
+            paper, expected = dict(event.paper_flight_s), dict(event.expected_flight_s)
+            if planned.vehicle in expected:
+                planned_s, expected_s = paper[planned.vehicle], expected[planned.vehicle]
+                replanned = True
         vehicles.append(
             FlownVehicle(
                 vehicle=planned.vehicle,
                 counts=not planned.empty,
                 samples=len(samples),
-                planned_s=planned.planned_time_s,
-                flown_s=flown_s,
-                flew=flew,
-                landed=landed,
-                clock=clock,
+                planned_s=planned_s,
+                flown_s=flight.flown_s,
+                flew=flight.flew,
+                landed=flight.landed,
+                clock=flight.clock,
                 distance_m=distance,
                 collected=tuple(float(x) for x in tally.collected),
-                expected_s=planned.expected_time_s,
+                expected_s=expected_s,
                 gaps=_gaps(samples),
                 last_wall_s=samples[-1].wall_s if samples else None,
+                took_off_wall_s=flight.took_off_wall_s,
+                landed_wall_s=flight.landed_wall_s,
+                landed_at_base=bool(at_base),
+                replanned=replanned,
             )
         )
-    # A vehicle declared out of the mission has its data on board: lost with it.
     gone = {v for v, _ in log.out}
-    kept = [v.collected for v in vehicles if v.vehicle not in gone]
-    total = np.sum(kept, axis=0) if kept else np.zeros(problem.n)
+    kept = [v for v in vehicles if data_kept(v.vehicle in gone, v.landed_at_base)]
+    total = np.sum([v.collected for v in kept], axis=0) if kept else np.zeros(problem.n)
     done = set(collected_sensors(total, problem.data))
+    said = {i: why for e in log.events for i, why in e.unreachable}
     sensors = tuple(
         SensorOutcome(
             s.id,
@@ -343,6 +400,8 @@ def flight_report(log: FlightLog) -> FlightReport:
             float(total[i]),
             float(min(1.0, total[i] / s.data)),
             i in done,
+            tuple(v.vehicle for v in kept if v.collected[i] > 0.0),
+            "" if i in done else said.get(s.id, ""),
         )
         for i, s in enumerate(problem.sensors)
     )
@@ -354,6 +413,7 @@ def flight_report(log: FlightLog) -> FlightReport:
         log.ended,
         log.out,
         log.replans,
+        log.events,
     )
 
 
@@ -384,6 +444,10 @@ def report_json(report: FlightReport) -> dict[str, Any]:
                 "collected": {ids[i]: a for i, a in enumerate(v.collected) if a > 0.0},
                 "gaps": [{"from_wall_s": g.from_wall_s, "seconds": g.seconds} for g in v.gaps],
                 "ends_mid_flight": v.ends_mid_flight,
+                "took_off_wall_s": v.took_off_wall_s,
+                "landed_wall_s": v.landed_wall_s,
+                "landed_at_base": v.landed_at_base,
+                "replanned": v.replanned,
             }
             for v in report.vehicles
         ],
@@ -394,6 +458,8 @@ def report_json(report: FlightReport) -> dict[str, Any]:
                 "collected": s.collected,
                 "fraction": s.fraction,
                 "complete": s.complete,
+                "by_vehicles": list(s.by),
+                "why_not": s.why,
             }
             for s in report.sensors
         ],
@@ -402,6 +468,7 @@ def report_json(report: FlightReport) -> dict[str, Any]:
         "log_ended": report.ended,
         "out_of_mission": [{"vehicle": v, "why": why} for v, why in report.out],
         "replans": list(report.replans),
+        "replan_events": [asdict(e) for e in report.events],
     }
 
 
@@ -427,7 +494,12 @@ def format_report(report: FlightReport) -> str:
             else ("no (not landed by the end of the log)" if v.flew else "never flew")
         )
         if v.vehicle in gone:
-            landed = f"out of the mission ({gone[v.vehicle]}): its data lost with it"
+            fate = (
+                "landed at the base with its data" if v.landed_at_base else "its data lost with it"
+            )
+            landed = f"out of the mission ({gone[v.vehicle]}): {fate}"
+        elif v.replanned:
+            landed += " (re-planned in flight: expected is the new mission's)"
         expected = "-" if v.expected_s is None else f"{v.expected_s:.1f}"
         times = f"{v.flown_s:>9.1f}  {expected:>10}  {v.planned_s:>13.1f}"
         lines.append(f"{v.vehicle:>7}  {times}  {compared:<22}  {v.samples:>7}  {landed}")
@@ -450,6 +522,7 @@ def format_report(report: FlightReport) -> str:
                 "counted over the gap"
             )
     lines.extend(report.replans)
+    lines.extend(timeline(report))
     cut = [v for v in report.vehicles if v.ends_mid_flight and v.vehicle not in gone]
     if cut:
         last = max(v.last_wall_s or 0.0 for v in cut)
@@ -462,20 +535,55 @@ def format_report(report: FlightReport) -> str:
     elif report.ended != "cleanly":
         lines.append(f"the log ends early: {report.ended}")
     width = max(6, *(len(s.id) for s in report.sensors))
-    lines.append(f"{'sensor':<{width}}  {'data':>10}  {'collected':>10}  fraction")
+    lines.append(f"{'sensor':<{width}}  {'data':>10}  {'collected':>10}  fraction  by vehicle")
     for s in report.sensors:
-        mark = "" if s.complete else "  SHORT"
+        mark = "" if s.complete else "  SHORT" + (f": {s.why}" if s.why else "")
+        by = "+".join(map(str, s.by)) or "-"
         lines.append(
-            f"{s.id:<{width}}  {s.data:>10.4g}  {s.collected:>10.4g}  {s.fraction:>8.1%}{mark}"
+            f"{s.id:<{width}}  {s.data:>10.4g}  {s.collected:>10.4g}  {s.fraction:>8.1%}  "
+            f"{by:<10}{mark}"
         )
     if report.all_collected:
         lines.append(
             f"all {len(report.sensors)} sensors' data collected (estimated along the flown tracks)"
         )
     else:
-        short = ", ".join(f"{s.id} ({s.fraction:.1%})" for s in report.sensors if not s.complete)
+        short = ", ".join(
+            f"{s.id} ({s.fraction:.1%}{': ' + s.why if s.why else ''})"
+            for s in report.sensors
+            if not s.complete
+        )
         lines.append(f"not collected: {short}")
     return "\n".join(lines)
+
+
+def _events(report: FlightReport) -> list[tuple[float, str]]:
+    """(wall time, what happened) for the timeline: take-offs, re-plans, landings."""
+    events: list[tuple[float, str]] = []
+    for v in report.vehicles:
+        if v.took_off_wall_s is not None:
+            events.append((v.took_off_wall_s, f"vehicle {v.vehicle} takes off"))
+        if v.landed_wall_s is not None:
+            where = "at the base" if v.landed_at_base else "away from the base"
+            events.append((v.landed_wall_s, f"vehicle {v.vehicle} lands {where}"))
+    for e in report.events:
+        lost = ", ".join(f"vehicle {v} ({why})" for v, why in zip(e.lost, e.reasons, strict=True))
+        took = "; ".join(f"vehicle {v} takes {len(ids)}" for v, ids in e.moved if ids)
+        events.append((e.at_wall_s, f"re-plan: {lost} out" + (f"; {took}" if took else "")))
+    return sorted(events, key=lambda e: e[0])
+
+
+def timeline(report: FlightReport) -> list[str]:
+    """The flight's events, in seconds from the first take-off (empty without a re-plan:
+    the table above says it all then)."""
+    if not report.events:
+        return []
+    events = _events(report)
+    start = min((v.took_off_wall_s for v in report.vehicles if v.took_off_wall_s), default=None)
+    zero = start if start is not None else events[0][0]
+    lines = ["timeline (wall-clock seconds from the first take-off):"]
+    lines += [f"  {t - zero:>7.0f} s  {what}" for t, what in events]
+    return lines
 
 
 # --- The picture -------------------------------------------------------------------------------
@@ -487,10 +595,15 @@ def render_report_png(log: FlightLog, report: FlightReport) -> bytes:
     problem = plan.problem
     r = problem.disk_radius_m
     m = len(plan.vehicles)
-    figure = Figure(figsize=(9.0, 7.5), dpi=_DPI)
+    events = report.events
+    figure = Figure(figsize=(9.0, 9.5 if events else 7.5), dpi=_DPI)
     figure.set_layout_engine("constrained")
     FigureCanvasAgg(figure)
-    ax = figure.add_subplot()
+    if events:
+        ax, when = figure.subplots(2, 1, height_ratios=(4.0, 1.0))
+        _draw_timeline(when, report, m)
+    else:
+        ax = figure.add_subplot()
     faces = [_DONE_FACE if s.complete else _SHORT_FACE for s in report.sensors]
     edges = [_DONE_EDGE if s.complete else _SHORT_EDGE for s in report.sensors]
     ax.add_collection(
@@ -544,11 +657,39 @@ def render_report_png(log: FlightLog, report: FlightReport) -> bytes:
                 label += f"expected {flown.expected_s:.0f} s (paper model {flown.planned_s:.0f} s)"
             else:
                 label += f"paper model {flown.planned_s:.0f} s"
-            if flown.flew and not flown.landed:
+            if flown.vehicle in dict(report.out):
+                label += " (out of the mission)"
+            elif flown.flew and not flown.landed:
                 label += " (not landed)"
         else:
             label = f"vehicle {k}: empty mission"
         handles.append(Line2D([], [], color=colour, linewidth=1.8, label=label))
+    for event in events:
+        for number, track in event.tracks_m:
+            xy_m = np.array(track, dtype=float).reshape(-1, 2)
+            ax.plot(
+                *xy_m.T, color=vehicle_colour(number, m), linewidth=1.4, linestyle=":", zorder=4
+            )
+        for number, spot in zip(event.lost, event.lost_at_m, strict=True):
+            if spot is None:
+                continue
+            ax.scatter(
+                [spot[0]],
+                [spot[1]],
+                marker="X",
+                s=140,
+                color=vehicle_colour(number, m),
+                edgecolor="black",
+                zorder=8,
+            )
+            ax.annotate(
+                f"vehicle {number} out",
+                spot,
+                xytext=(6, -10),
+                textcoords="offset points",
+                fontsize=8,
+                zorder=8,
+            )
     ax.scatter([0.0], [0.0], marker="*", s=220, color="black", edgecolor="white", zorder=7)
     pad = 0.04 * max(extent[1] - extent[0], extent[3] - extent[2], 1.0)
     ax.set_xlim(extent[0] - pad, extent[1] + pad)
@@ -568,10 +709,47 @@ def render_report_png(log: FlightLog, report: FlightReport) -> bytes:
         Patch(facecolor=_DONE_FACE, edgecolor=_DONE_EDGE, label="collected"),
         Patch(facecolor=_SHORT_FACE, edgecolor=_SHORT_EDGE, label="short"),
     ]
+    if events:
+        key += [
+            Line2D(
+                [], [], color="grey", linewidth=1.4, linestyle=":", label="re-planned in flight"
+            ),
+            Line2D(
+                [],
+                [],
+                color="grey",
+                marker="X",
+                linestyle="",
+                markeredgecolor="black",
+                label="out of the mission",
+            ),
+        ]
     ax.legend(handles=[*handles, *key], fontsize=7.5, loc="best")
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=_DPI, metadata={"Software": None})
     return buffer.getvalue()
+
+
+def _draw_timeline(ax: Any, report: FlightReport, m: int) -> None:
+    """Each vehicle's flight as a bar from take-off to landing, the re-plans across them."""
+    starts = [v.took_off_wall_s for v in report.vehicles if v.took_off_wall_s is not None]
+    zero = min(starts, default=report.events[0].at_wall_s)
+    for k, v in enumerate(report.vehicles, start=1):
+        if v.took_off_wall_s is None:
+            continue
+        end = v.landed_wall_s if v.landed_wall_s is not None else v.last_wall_s
+        width = max(0.0, (end or v.took_off_wall_s) - v.took_off_wall_s)
+        ax.barh(k, width, left=v.took_off_wall_s - zero, height=0.5, color=vehicle_colour(k, m))
+    for event in report.events:
+        t = event.at_wall_s - zero
+        ax.axvline(t, color="#b22222", linewidth=1.0, linestyle="--")
+        ax.scatter([t] * len(event.lost), event.lost, marker="X", s=90, color="#b22222", zorder=5)
+        ax.annotate(
+            "re-plan", (t, m + 0.45), xytext=(3, 0), textcoords="offset points", fontsize=7.5
+        )
+    ax.set_yticks(range(1, m + 1), [f"vehicle {k}" for k in range(1, m + 1)], fontsize=7.5)
+    ax.set_ylim(m + 0.8, 0.3)
+    ax.set_xlabel("seconds from the first take-off (ground station clock)")
 
 
 # --- The command line --------------------------------------------------------------------------

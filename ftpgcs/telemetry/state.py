@@ -230,6 +230,17 @@ def fleet_collected(per_vehicle: Iterable[Sequence[float] | FloatArray], n: int)
     return total
 
 
+LANDED_AWAY_M = 10.0
+"""A copter landed further than this from the base did not land at the base."""
+
+
+def data_kept(out_of_mission: bool, landed_at_base: bool) -> bool:
+    """Whether a vehicle's data counts as collected: it is on board, so it counts while the
+    vehicle is in the mission (it will land at the base) or once it landed at the base; a
+    vehicle declared out of the mission and not landed at the base has it lost with it."""
+    return not out_of_mission or landed_at_base
+
+
 def collected_sensors(total: Sequence[float] | FloatArray, required: FloatArray) -> list[int]:
     """Indices of the sensors whose data is all in (``collected_mask``, as the evaluator)."""
     return [int(i) for i in np.flatnonzero(collected_mask(total, required))]
@@ -347,10 +358,31 @@ class VehicleSnapshot:
     and disarmed (a vehicle switched off after its flight is not lost)."""
     gaps: tuple[LinkGap, ...] = ()
     """The silences it came back from, oldest first."""
+    out: str | None = None
+    """Why it is out of the mission (the re-planner's word), or None while it is in it."""
 
     @property
     def last_text(self) -> str:
         return self.status[-1].text if self.status else ""
+
+    @property
+    def landed_at_base(self) -> bool:
+        here = self.position
+        return (
+            self.landed_and_disarmed
+            and here is not None
+            and math.hypot(here.east_m, here.north_m) <= LANDED_AWAY_M
+        )
+
+    @property
+    def data_kept(self) -> bool:
+        """Whether what it collected counts (``data_kept``)."""
+        return data_kept(self.out is not None, self.landed_at_base)
+
+
+def fleet_data(snaps: Iterable[VehicleSnapshot], n: int) -> FloatArray:
+    """Data collected from each of n sensors that the fleet keeps (``data_kept``)."""
+    return fleet_collected((s.collected for s in snaps if s.data_kept), n)
 
 
 class VehicleState:

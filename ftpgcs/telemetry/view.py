@@ -10,7 +10,7 @@ from ftpgcs.telemetry.state import (
     PlannedFleet,
     VehicleSnapshot,
     collected_sensors,
-    fleet_collected,
+    fleet_data,
 )
 
 LIST_SENSORS_UP_TO = 12
@@ -89,6 +89,8 @@ def _clip(text: str, width: int) -> str:
 def _phase(snap: VehicleSnapshot) -> str:
     if not snap.heard:
         return "never heard"
+    if snap.out is not None:
+        return f"out of the mission ({snap.phase})"
     if snap.lost:
         return f"lost {snap.silent_s or 0.0:.0f} s ({snap.phase})"
     return str(snap.phase)
@@ -135,7 +137,7 @@ def _cells(snap: VehicleSnapshot, done: set[int], ids: Sequence[str], expected: 
 def fleet_line(states: Sequence[VehicleSnapshot], plan: PlannedFleet) -> str:
     """How many sensors' data the fleet has collected, and which are still to come."""
     problem = plan.problem
-    total = fleet_collected((s.collected for s in states), problem.n)
+    total = fleet_data(states, problem.n)
     done = set(collected_sensors(total, problem.data))
     line = f"fleet: {len(done)}/{problem.n} sensors collected"
     missing = [i for i in range(problem.n) if i not in done]
@@ -143,9 +145,11 @@ def fleet_line(states: Sequence[VehicleSnapshot], plan: PlannedFleet) -> str:
         line += "; still to come: " + " ".join(
             f"{problem.sensors[i].id} ({min(1.0, total[i] / problem.data[i]):.0%})" for i in missing
         )
-    landed = sum(1 for s in states if s.counts and s.landed_and_disarmed)
-    flying = sum(1 for s in states if s.counts)
-    return line + f"; {landed}/{flying} vehicles landed"
+    landed = sum(1 for s in states if s.counts and s.landed_and_disarmed and s.out is None)
+    flying = sum(1 for s in states if s.counts and s.out is None)
+    line += f"; {landed}/{flying} vehicles landed"
+    out = sum(1 for s in states if s.out is not None)
+    return line + (f", {out} out of the mission" if out else "")
 
 
 def render(states: Sequence[VehicleSnapshot], plan: PlannedFleet, *, now_s: float) -> str:
@@ -160,7 +164,7 @@ def render(states: Sequence[VehicleSnapshot], plan: PlannedFleet, *, now_s: floa
     """
     problem = plan.problem
     ids = [s.id for s in problem.sensors]
-    total = fleet_collected((s.collected for s in states), problem.n)
+    total = fleet_data(states, problem.n)
     done = set(collected_sensors(total, problem.data))
     columns = _columns(plan)
     expected = has_expected(plan)
@@ -277,7 +281,7 @@ class LiveView:
         if everyone:
             self._last_all_s = now_s
         problem = self.plan.problem
-        total = fleet_collected((s.collected for s in states), problem.n)
+        total = fleet_data(states, problem.n)
         done = set(collected_sensors(total, problem.data))
         for snap in states:
             last_status = snap.status[-1] if snap.status else None
