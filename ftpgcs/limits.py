@@ -12,7 +12,8 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from shapely.geometry import Point, Polygon
+from shapely.geometry import LineString, Point, Polygon
+from shapely.prepared import prep
 
 from ftpgcs.errors import InputError
 from ftpgcs.items import POSITIONAL, MavCmd
@@ -81,16 +82,26 @@ def _fence(scenario: Scenario) -> Polygon | None:
 
 
 def _breaches(scenario: Scenario, mission: Mission, fence: Polygon | None) -> Iterator[Breach]:
+    """Every point of ``mission`` that breaks a place limit, and every leg between two of
+    its points that leaves the fence (a concave fence can be crossed between points inside
+    it). Legs are taken as straight in latitude and longitude: over a field's few km that is
+    the autopilot's track to well under a metre."""
     limits = scenario.limits
     frame = scenario.frame
+    inside = prep(fence) if fence is not None else None
+    previous: tuple[Point, int] | None = None
     for number, item in enumerate(mission.flight_items, start=1):
-        if item.command not in POSITIONAL or item.command == MavCmd.NAV_LAND:
+        if item.command not in POSITIONAL:
             continue
+        here = Point(item.lon_deg, item.lat_deg)
+        leg_from, previous = previous, (here, number)
         where = f"vehicle {mission.vehicle} item {number}"
         east, north, _ = frame.to_local(item.lat_deg, item.lon_deg)
         distance = math.hypot(east, north)
         text = None
-        if limits.max_alt_m is not None and item.z > limits.max_alt_m:
+        if item.command == MavCmd.NAV_LAND:
+            pass  # at the base, which the scenario checks is inside every limit
+        elif limits.max_alt_m is not None and item.z > limits.max_alt_m:
             text = (
                 f"limits.max_alt_m: {where} flies at {item.z:g} m, limit "
                 f"{limits.max_alt_m:g} m: lower fleet.cruise_alt_m"
@@ -100,13 +111,28 @@ def _breaches(scenario: Scenario, mission: Mission, fence: Polygon | None) -> It
                 f"limits.max_distance_m: {where} is {distance:,.0f} m from the base, limit "
                 f"{limits.max_distance_m:,.0f} m: {_beyond(scenario, limits.max_distance_m)}"
             )
-        elif fence is not None and not fence.contains(Point(item.lon_deg, item.lat_deg)):
+        elif fence is not None and not fence.contains(here):
             text = (
                 f"limits.fence_polygon: {where} at ({item.lat_deg:.7f}, "
                 f"{item.lon_deg:.7f}) is outside the fence: {_outside(scenario, fence)}"
             )
+            previous = None  # the legs to and from it are out with it
         if text is not None:
             yield Breach(text, east, north)
+            continue
+        if inside is None or fence is None or leg_from is None:
+            continue
+        leg = LineString([leg_from[0], here])
+        if leg.length > 0.0 and not inside.contains(leg):
+            out = leg.difference(fence).representative_point()
+            out_east, out_north, _ = frame.to_local(out.y, out.x)
+            yield Breach(
+                f"limits.fence_polygon: vehicle {mission.vehicle}'s leg from item {leg_from[1]} "
+                f"to item {number} leaves the fence near ({out.y:.7f}, {out.x:.7f}): widen "
+                "the fence there, or plan the sensors on either side of it separately",
+                out_east,
+                out_north,
+            )
 
 
 def _check_endurance(

@@ -292,6 +292,9 @@ def _sensor_id(value: object, field: str) -> str:
         raise ScenarioError(
             f"must be a non-empty string or a whole number, got {_repr(value)}", field=field
         )
+    if not value.isprintable():
+        # It is shown on screen, in logs and pictures, and written into CSV and JSON files.
+        raise ScenarioError(f"must hold no control characters, got {_repr(value)}", field=field)
     return value
 
 

@@ -62,6 +62,30 @@ def test_a_mission_out_of_bounds_is_refused_before_anything_is_written(
     assert not (tmp_path / "out").exists()
 
 
+def test_a_leg_across_a_notch_of_the_fence_is_refused_though_its_ends_are_inside(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A U-shaped fence: every sensor's disk and the base inside, a notch cut up from the south
+    # between s4 (west) and s3 (east), which one copter flies between in a straight line.
+    frame = load_scenario(SMALL).frame
+    corners_m = [(-900, -1000), (-200, -1000), (-200, -300), (300, -300), (300, -1000)]
+    corners_m += [(1000, -1000), (1000, 1300), (-900, 1300)]
+    corners = ", ".join(
+        f"[{float(lat):.6f}, {float(lon):.6f}]"
+        for lat, lon in (frame.on_field(*c) for c in corners_m)
+    )
+    scenario = _with_limits(tmp_path, f"fence_polygon = [{corners}]")
+    scenario.write_text(scenario.read_text().replace("vehicles = 2", "vehicles = 1"))
+    code, err = _plan(scenario, tmp_path / "out", capsys)
+    assert code == 2 and not (tmp_path / "out").exists()
+    assert "limits.fence_polygon: vehicle 1's leg from item " in err
+    assert "leaves the fence near (" in err and "widen the fence there" in err
+    # Where it leaves: in the notch, south of its top edge and between its sides.
+    lat, lon = (float(x) for x in err.split("leaves the fence near (")[1].split(")")[0].split(","))
+    east, north, _ = frame.to_local(lat, lon)
+    assert -200.5 <= east <= 300.5 and north <= -299.5
+
+
 def test_limits_the_plan_keeps_to_pass_and_travel_with_the_plan(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

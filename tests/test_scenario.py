@@ -548,6 +548,12 @@ BAD_GEOJSON = [
         "features[0].properties.id",
         "must be a non-empty string or a whole number",
     ),
+    (
+        collection(point(149.17, -35.36, id="s\x1b[2J", data=1.0)),
+        None,
+        "features[0].properties.id",
+        "must hold no control characters",
+    ),
 ]
 
 
