@@ -71,24 +71,24 @@ class ReplanEvent:
     reasons: tuple[str, ...]
     lost_at_m: tuple[Xy | None, ...]
     """Where each lost vehicle was last heard (east, north of the base; None: never)."""
-    moved: tuple[tuple[int, tuple[str, ...]], ...]
-    """(vehicle, sensor ids it took over)."""
-    routes: tuple[tuple[int, tuple[str, ...]], ...]
-    """(vehicle, every sensor its new mission collects, in order)."""
-    expected_s: tuple[tuple[int, float], ...]
-    """(vehicle, its new mission's expected time from now, as the firmware flies it)."""
-    expected_flight_s: tuple[tuple[int, float], ...]
-    """(vehicle, its whole flight's expected time from the take-off, with the new mission)."""
-    paper_flight_s: tuple[tuple[int, float], ...]
-    """(vehicle, the same in the paper's model: constant speeds)."""
-    tracks_m: tuple[tuple[int, tuple[Xy, ...]], ...]
-    """(vehicle, its new mission's track from where it was: east, north of the base)."""
-    unreachable: tuple[tuple[str, str], ...]
-    """(sensor id, why) for the sensors that stay uncollected."""
-    failed: tuple[str, ...]
-    """Vehicles whose new mission could not be put on board, and why."""
     seconds: float
     """From the decision to the last verified upload."""
+    moved: tuple[tuple[int, tuple[str, ...]], ...] = ()
+    """(vehicle, sensor ids it took over)."""
+    routes: tuple[tuple[int, tuple[str, ...]], ...] = ()
+    """(vehicle, every sensor its new mission collects, in order)."""
+    expected_s: tuple[tuple[int, float], ...] = ()
+    """(vehicle, its new mission's expected time from now, as the firmware flies it)."""
+    expected_flight_s: tuple[tuple[int, float], ...] = ()
+    """(vehicle, its whole flight's expected time from the take-off, with the new mission)."""
+    paper_flight_s: tuple[tuple[int, float], ...] = ()
+    """(vehicle, the same in the paper's model: constant speeds)."""
+    tracks_m: tuple[tuple[int, tuple[Xy, ...]], ...] = ()
+    """(vehicle, its new mission's track from where it was: east, north of the base)."""
+    unreachable: tuple[tuple[str, str], ...] = ()
+    """(sensor id, why) for the sensors that stay uncollected."""
+    failed: tuple[str, ...] = ()
+    """Vehicles whose new mission could not be put on board, and why."""
 
     def lines(self) -> list[str]:
         head = ", ".join(
@@ -294,24 +294,15 @@ class InFlightReplanner:
         lost = tuple(new)
         lost_at = tuple(_xy(snaps[v].position) for v in lost)
 
-        def record(**fields: Any) -> None:
-            defaults: dict[str, Any] = dict(
-                moved=(),
-                routes=(),
-                expected_s=(),
-                expected_flight_s=(),
-                paper_flight_s=(),
-                tracks_m=(),
-                failed=(),
-            )
+        def record(**outcome: Any) -> None:
             event = ReplanEvent(
-                at_s=monitor.now(),
-                at_wall_s=time.time(),
-                lost=lost,
-                reasons=tuple(new.values()),
-                lost_at_m=lost_at,
-                seconds=time.monotonic() - started,
-                **(defaults | fields),
+                monitor.now(),
+                time.time(),
+                lost,
+                tuple(new.values()),
+                lost_at,
+                time.monotonic() - started,
+                **outcome,
             )
             self.replans.append(event)
             for line in event.lines():
