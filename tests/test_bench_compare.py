@@ -120,6 +120,7 @@ def test_compare_on_a_tiny_suite(tmp_path: Path, capsys: pytest.CaptureFixture[s
 
     # Classes: fig7 m=1 and hover m=2 by the ratio to FTPM, fig7 m=5 by the reach bound.
     lines = captured.out.splitlines()
+    e_ref = {Path(n).stem: float(by[(Path(n).stem, "ftpm")]["e_max_s"]) for n in TINY}
     for stem, metric, limit in (
         ("fig7-n20-m1-i0", "e_max_over_ref", 0.97),
         ("fig7-n20-m5-i0", "e_max_over_reach", 1.01),
@@ -129,7 +130,14 @@ def test_compare_on_a_tiny_suite(tmp_path: Path, capsys: pytest.CaptureFixture[s
         row = by[(stem, "balanced")]
         line = next(x for x in lines if x.startswith(row["class"] + " "))
         assert f"{value:.3f}" in line and f"<= {limit:g}" in line
-        assert line.rstrip().endswith("met" if value <= limit else "NOT MET")
+        verdict = line.split(f"<= {limit:g}")[1].strip()
+        assert verdict.startswith("met" if value <= limit else "NOT MET")
+        # The floor: the provable bound in the target's terms; above the limit, no plan of
+        # any planner meets it, and the verdict says so.
+        lower = float(row["lower_bound_s"])
+        floor = lower / (float(row["reach_bound_s"]) if "reach" in metric else e_ref[stem])
+        assert f"{floor:.3f}" in line
+        assert ("out of reach" in verdict) == (floor > limit)
     assert "targets met" in captured.out and "robust to 2.5 m" in captured.out
 
 
@@ -234,3 +242,30 @@ def test_make_suite_writes_the_suite_and_drops_stale_files(
     written = {p.name: p.read_text(encoding="utf-8") for p in tmp_path.iterdir()}
     assert written == suite_files() and README_NAME in written
     assert f"wrote {len(written)} files" in capsys.readouterr().out
+
+
+def _case(name: str, ftpm_s: float, vrp_s: float, lower_s: float, reach_s: float) -> object:
+    flown = (
+        compare.Flown("ftpm", ftpm_s, lower_s, 0.1),
+        compare.Flown("vrp", vrp_s, lower_s, 0.2),
+    )
+    return compare.CaseResult(name, "hover", 20, 3, reach_s, flown)
+
+
+def test_a_target_below_the_provable_bound_is_called_out_of_reach() -> None:
+    # Three hover m=3 fields whose bounds sit at 0.80, 0.90 and 0.95 x FTPM: no plan of any
+    # planner can have a median under 0.90, so the 0.85 target is out of reach.
+    cases = [
+        _case("a", 1000.0, 900.0, 800.0, 300.0),
+        _case("b", 1000.0, 950.0, 900.0, 300.0),
+        _case("c", 2000.0, 1950.0, 1900.0, 300.0),
+    ]
+    (summary,) = compare._summaries(cases, ("ftpm", "vrp"))  # type: ignore[arg-type]
+    assert summary.target is not None and summary.target.limit == 0.85
+    assert summary.median_over_ref == pytest.approx(0.95)
+    assert summary.floor == pytest.approx(0.90)
+    assert summary.out_of_reach and not summary.met
+    # A class whose bound leaves room is not out of reach, met or not.
+    roomy = [_case("d", 1000.0, 900.0, 700.0, 300.0)]
+    (summary,) = compare._summaries(roomy, ("ftpm", "vrp"))  # type: ignore[arg-type]
+    assert summary.floor == pytest.approx(0.70) and not summary.out_of_reach

@@ -7,9 +7,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ftpgcs.planning.bounds import lower_bound_s, mst_length, paper_lower_bound_s
+from ftpgcs.planning.bounds import (
+    lower_bound_s,
+    mst_length,
+    pair_bound_s,
+    paper_lower_bound_s,
+    reach_bound_s,
+)
 from ftpgcs.planning.pps import ppsa
-from ftpgcs.planning.solve import plan_ftpm, plan_ftpsa
+from ftpgcs.planning.solve import plan_ftpm, plan_ftpsa, plan_vrp
 from tests.conftest import make_problem, random_field
 
 
@@ -54,3 +60,30 @@ def test_the_papers_bound_is_not_a_bound_when_disks_crowd_around_the_base() -> N
     flown_in_paper_model = plan.max_time_s - 2 * 60 / 2
     assert paper_lower_bound_s(p, ppsa(p).time_s) > flown_in_paper_model
     assert plan.lower_bound_s <= plan.max_time_s
+
+
+def test_the_pair_bound_of_three_far_sensors_for_two_copters_is_flown() -> None:
+    # Two copters, three sensors 1 km out: one copter must take two of them. The cheapest
+    # two are east and north, 920 + (1414.2 - 160) + 920 m of flight: 369.4 s with the climbs,
+    # where the reach bound says 244 s. The plan flies just that.
+    p = make_problem([(1000.0, 0.0), (-1000.0, 0.0), (0.0, 1000.0)], [0.01] * 3, vehicles=2)
+    expected = 2 * 60 / 2 + (920 + (1000 * np.sqrt(2) - 160) + 920) / 10
+    assert pair_bound_s(p) == pytest.approx(expected, rel=1e-9)
+    assert reach_bound_s(p) == pytest.approx(2 * 60 / 2 + 2 * 920 / 10)
+    assert lower_bound_s(p) == pytest.approx(expected, rel=1e-9)
+    plan = plan_vrp(p)
+    assert expected <= plan.max_time_s <= 1.01 * expected
+
+
+def test_the_pair_bound_needs_more_sensors_than_copters() -> None:
+    p = make_problem([(1000.0, 0.0), (-1000.0, 0.0)], [0.01] * 2, vehicles=2)
+    assert pair_bound_s(p) == 0.0
+    assert lower_bound_s(p) == pytest.approx(reach_bound_s(p))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 100_000), st.integers(2, 25), st.integers(1, 6))
+def test_the_pair_bound_is_below_the_default_planners_plan(seed: int, n: int, m: int) -> None:
+    rng = np.random.default_rng(seed)
+    p = make_problem(random_field(rng, n), rng.uniform(0.1, 3, n), vehicles=m)
+    assert pair_bound_s(p) <= plan_vrp(p).max_time_s * (1 + 1e-9)

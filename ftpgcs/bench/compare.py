@@ -91,6 +91,12 @@ class CaseResult:
     def over_reach(self, algorithm: str) -> float:
         return self.of(algorithm).e_max_s / self.reach_bound_s
 
+    def floor(self, algorithm: str, reference: str, metric: str) -> float:
+        """The least ratio any plan of this field could have in ``metric`` ("ref": over the
+        reference's E_max, "reach": over the reach bound): the provable lower bound's."""
+        lower = self.of(algorithm).lower_bound_s
+        return lower / (self.of(reference).e_max_s if metric == "ref" else self.reach_bound_s)
+
 
 @dataclass(frozen=True)
 class ClassSummary:
@@ -110,6 +116,10 @@ class ClassSummary:
     median_over_reach: float
     median_plan_s: float
     target: Target | None
+    floor: float
+    """The median, over the class, of the least ratio any plan could have in the target's
+    metric (the provable lower bound's). Every plan's ratio is at least its field's floor, so
+    every planner's median is at least this median: a target below it is out of reach."""
 
     @property
     def target_value(self) -> float:
@@ -124,6 +134,11 @@ class ClassSummary:
         if self.target is None:
             return None
         return self.failed == 0 and self.target_value <= self.target.limit
+
+    @property
+    def out_of_reach(self) -> bool:
+        """The target asks less than the provable bound allows (no plan could meet it)."""
+        return self.target is not None and self.floor > self.target.limit
 
 
 @dataclass(frozen=True)
@@ -349,6 +364,8 @@ def _summaries(
     for (family, m), group in sorted(
         by_class.items(), key=lambda item: (family_order(item[0][0]), item[0][1])
     ):
+        target = target_for(family, m)
+        metric = "ref" if target is None else target.metric
         for name in candidates:
             ok = [c for c in group if c.of(name).ok and c.of(reference).ok]
             summaries.append(
@@ -364,7 +381,8 @@ def _summaries(
                     _median([c.over_lb(name) for c in ok]),
                     _median([c.over_reach(name) for c in ok]),
                     _median([c.of(name).plan_s for c in ok]),
-                    target_for(family, m),
+                    target,
+                    _median([c.floor(name, reference, metric) for c in ok]),
                 )
             )
     return tuple(summaries)
@@ -483,6 +501,8 @@ def report(result: CompareResult) -> str:
             what = f"/{ref}" if s.target.metric == "ref" else "/reach"
             target = f"{what} <= {s.target.limit:g}"
             verdict = "met" if s.met else "NOT MET"
+            if s.out_of_reach:
+                verdict += f" (out of reach: no plan beats {s.floor:.3f})"
             if s.failed:
                 verdict += f" ({s.failed} failed)"
         class_rows.append(
@@ -495,14 +515,19 @@ def report(result: CompareResult) -> str:
                 _cell(s.median_over_lb, ".3f", "-"),
                 _cell(s.median_over_reach, ".3f", "-"),
                 _cell(s.median_plan_s, ".2f", "-"),
+                _cell(s.floor, ".3f", "-"),
                 target,
                 verdict,
             ]
         )
     class_header = ["class", "algorithm", "fields", f"/{ref}", "worst", "/LB", "/reach", "plan s"]
-    lines += _table([*class_header, "target", "verdict"], class_rows, left=(0, 1, 8, 9))
+    lines += _table([*class_header, "floor", "target", "verdict"], class_rows, left=(0, 1, 9, 10))
     judged = [s for s in result.classes if s.target is not None]
     met = sum(1 for s in judged if s.met)
+    lines.append(
+        "floor: the median of the provable lower bound in the target's terms (over "
+        f"{ref}'s E_max, or over the reach bound); no planner's median can be below it"
+    )
     lines.append(
         f"{met} of {len(judged)} targets met; "
         + (

@@ -9,6 +9,15 @@
   also climbs from and descends to the base. So the longest of m missions is at least
   2h/v_h + (MST/v_f + sum of PPS bounds) / m.
 - Reach bound. Some copter flies to the farthest disk and back: 2h/v_h + 2 gap/v_f.
+- Pair bound (pigeonhole). Every sensor's disk is entered by some copter, so of any m + 1
+  sensors two are entered by the same copter, whose flight is then at least the shortest
+  round trip from the base through both disks: 2h/v_h + (gap(b, i) + gap(i, j) +
+  gap(j, b)) / v_f, gap being the distance less the radii it may save. Any set of m + 1
+  sensors gives a bound (the least such trip among its pairs); ``pair_bound_s`` searches
+  for a set that spreads far from the base and from each other. Where the fleet is large
+  enough that the reach bound seemed to bind, this one often sits above it: on the bench's
+  Fig. 7 fields with 5 copters at 1.07 x the reach bound (median), so "within 1 % of the
+  farthest disk's round trip" is there out of reach for any plan.
 
 ``paper_lower_bound_s`` is the Section VI formula, (MST of the disk centres / v_f + sum of
 PPSA times - r/v_f) / m, kept to compare with the paper's figures. It is not a valid bound
@@ -88,7 +97,61 @@ def lower_bound_s(problem: Problem, pps_bounds_s: FloatArray | None = None) -> f
     gap_tree = mst_length(points, offset=r, shift_m=2 * r)
     vertical = 2.0 * h / vh
     total = vertical + (gap_tree / vf + float(in_pps.sum())) / fleet.vehicles
-    return max(total, reach_bound_s(problem))
+    return max(total, reach_bound_s(problem), pair_bound_s(problem))
+
+
+PAIR_CANDIDATES = 400
+"""The pair bound picks its sensors among this many farthest from the base (at least 4 per
+copter): far sensors make long trips, and the search stays O(candidates^2)."""
+
+_PAIR_STARTS = 8
+_PAIR_SWAPS = 200
+
+
+def pair_bound_s(problem: Problem) -> float:
+    """The pigeonhole bound of the module docstring (0 when there are no more sensors than
+    copters): greedy, each of a few far starts adding the sensor whose least trip to those
+    chosen is longest, then swaps out of the tightest pair while that raises the least trip."""
+    fleet = problem.fleet
+    m, n = fleet.vehicles, problem.n
+    if n <= m:
+        return 0.0
+    r = problem.disk_radius_m
+    out = np.maximum(np.hypot(*problem.xy_m.T) - r, 0.0)
+    keep = np.argsort(-out, kind="stable")[: min(n, max(PAIR_CANDIDATES, 4 * (m + 1)))]
+    xy, out = problem.xy_m[keep], out[keep]
+    between = np.maximum(np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)) - 2 * r, 0)
+    trip = out[:, None] + between + out[None, :]
+    np.fill_diagonal(trip, np.inf)
+    best = 0.0
+    for start in range(min(_PAIR_STARTS, len(keep))):
+        chosen = [start]
+        least = trip[:, start].copy()  # each candidate's least trip to the chosen
+        while len(chosen) < m + 1:
+            least[chosen] = -np.inf
+            pick = int(np.argmax(least))
+            chosen.append(pick)
+            least = np.minimum(least, trip[:, pick])
+        value = float(trip[np.ix_(chosen, chosen)].min())
+        for _ in range(_PAIR_SWAPS):
+            # Drop one of the tightest pair for the candidate farthest (in trips) from the rest.
+            sub = trip[np.ix_(chosen, chosen)]
+            a, b = np.unravel_index(int(np.argmin(sub)), sub.shape)
+            improved = False
+            for drop in (int(a), int(b)):
+                rest = chosen[:drop] + chosen[drop + 1 :]
+                rest_least = float(trip[np.ix_(rest, rest)].min()) if len(rest) > 1 else np.inf
+                gain = trip[:, rest].min(axis=1)
+                gain[rest] = -np.inf
+                pick = int(np.argmax(gain))
+                new = min(float(gain[pick]), rest_least)
+                if new > value * (1 + 1e-12):
+                    chosen, value, improved = [*rest, pick], new, True
+                    break
+            if not improved:
+                break
+        best = max(best, value)
+    return 2.0 * fleet.cruise_alt_m / fleet.vertical_speed_m_s + best / fleet.horizontal_speed_m_s
 
 
 def reach_bound_s(problem: Problem) -> float:

@@ -10,6 +10,7 @@ import numpy as np
 from ftpgcs.errors import InputError
 from ftpgcs.planning.balanced import balanced_split
 from ftpgcs.planning.bounds import lower_bound_s, paper_lower_bound_s
+from ftpgcs.planning.depths import settle_depths
 from ftpgcs.planning.flown import deepen_stops, flown_times_s
 from ftpgcs.planning.ftpm import split_tour
 from ftpgcs.planning.ftpsa import Tspn, ftpsa_tour
@@ -24,7 +25,7 @@ from ftpgcs.planning.pps import (
     ppsa,
 )
 from ftpgcs.planning.problem import Problem
-from ftpgcs.planning.route import Stop, legs_for
+from ftpgcs.planning.route import Stop, legs_for, stops_of
 from ftpgcs.planning.tour import candidate_tours, lkh_tspn, retoured
 from ftpgcs.planning.tspn import tspn_candidates
 from ftpgcs.planning.vrp import (
@@ -187,6 +188,8 @@ def plan_vrp(problem: Problem) -> FlightPlan:
       with visits moved off its longest route while that helps, judged exactly
       (vrp.rebalance; capped above VRP_MAX_N, skipped above REBALANCE_MAX_N);
     - the best so far with short stops turned into deeper visits (flown.deepen_stops);
+    - the best so far with every dive's depth chosen for its legs as drawn
+      (depths.settle_depths);
     - FTPM itself, up to FTPM_CHECK_MAX_N sensors.
 
     They are ranked by their longest mission as ``problem.flight`` flies them (flown.py),
@@ -266,11 +269,21 @@ def plan_vrp(problem: Problem) -> FlightPlan:
                 consider([cost([s.sensor for s in r if s.sensor is not None])[1] for r in moved])
     _, routes, _ = min(ranked, key=lambda c: c[0])
     consider(deepen_stops(problem, routes, DEEPEN_WORTH_S))
+    _, routes, _ = min(ranked, key=lambda c: c[0])
+    settled = settle_depths(problem, routes)
+    if settled != routes:
+        consider(settled)
     if problem.n <= FTPM_CHECK_MAX_N:
         ftpm = plan_ftpm(problem)
         note = "vrp: FTPM's plan was the shortest and is kept"
         ftpm = replace(ftpm, algorithm="vrp", notes=(*ftpm.notes, note))
         ranked.append((rank(ftpm), [], ftpm))
+        if min(ranked, key=lambda c: c[0])[2] is ftpm:
+            # Where FTPM's plan is the best, its dives can still be settled for its legs.
+            routes = [stops_of(v.legs) for v in ftpm.vehicles]
+            settled = settle_depths(problem, routes)
+            if settled != routes:
+                consider(settled)
     return min(ranked, key=lambda c: c[0])[2]
 
 
