@@ -143,12 +143,13 @@ def upload_once(
     missions: Sequence[Mission], home: tuple[float, ...], loss: float, seed: int, repeat: int
 ) -> list[Upload]:
     """One fleet upload through lossy relays, each vehicle judged by a clean download."""
+    from ftpgcs.sim.mavsdk_link import quiet_mavsdk
     from ftpgcs.sim.relay import UdpRelay, free_udp_port
     from ftpgcs.sim.vehicle import SimVehicle
 
     m = len(missions)
     lat, lon, alt = home
-    _quiet_mavsdk_once()
+    quiet_mavsdk()
     with contextlib.ExitStack() as stack:
         ports = [free_udp_port() for _ in range(m)]
         for k, port in enumerate(ports, start=1):
@@ -209,21 +210,6 @@ def upload_once(
             )
         )
     return rows
-
-
-_quiet = False
-
-
-def _quiet_mavsdk_once() -> None:
-    # Once per process: SimVehicle(quiet=True) subscribes anew at each start, and MAVSDK's
-    # Python layer then frees the previous callback while running vehicles may be calling it
-    # (a segfault in mavsdk/logging.py's c_callback, seen in tests).
-    global _quiet
-    if not _quiet:
-        from mavsdk import log_subscribe
-
-        log_subscribe(lambda *args: True)
-        _quiet = True
 
 
 def _holds(links: FleetLinks, target: VehicleTarget, mission: Mission) -> bool:

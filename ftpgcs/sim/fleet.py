@@ -21,7 +21,8 @@ from typing import Any
 from ftpgcs.errors import FtpgcsError, InputError
 from ftpgcs.link.signing import SigningKey, signing_key_option
 from ftpgcs.sim.kinematics import Flavour, FlightParams
-from ftpgcs.sim.vehicle import SimVehicle, mavsdk_url
+from ftpgcs.sim.mavsdk_link import mavsdk_url
+from ftpgcs.sim.vehicle import SimVehicle
 
 DEFAULT_BASE_PORT = 14560
 """Vehicle K listens on DEFAULT_BASE_PORT + K."""
