@@ -174,6 +174,8 @@ def settle_depths(problem: Problem, routes: Sequence[Sequence[Stop]]) -> list[li
     fleet = problem.fleet
     h = fleet.cruise_alt_m
     out = [list(r) for r in routes]
+    if all(s.hover_alt_m is None for r in routes for s in r):
+        return out  # no visit dives (Fig. 7's fields): nothing to fly as flown
     legs = [legs_for(r, fleet) for r in routes]
     fit = fit_stops(problem, legs, problem.flight.acceptance_radius_m)
     counts = np.bincount(

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -34,6 +36,7 @@ from ftpgcs.planning.vrp import (
     SMALL_FLEET_SHARES_OF_RADIUS,
     VRP_MAX_N,
     Reroute,
+    RoutingModel,
     ShareCost,
     Visits,
     partitions,
@@ -172,6 +175,18 @@ def _retoured(problem: Problem, pps: PpsSolution) -> Reroute:
     return flown
 
 
+def _partitions_of(models: Sequence[RoutingModel], vehicles: int) -> list[list[list[list[int]]]]:
+    """Each routing model's partitions (vrp.partitions), in the models' order. The models are
+    routed side by side on the machine's cores: PyVRP's search runs mostly outside the GIL
+    (two solves of 80 sensors in threads took 0.6 of their time one after the other), and
+    each model's search is seeded and its own, so the result does not depend on the threads."""
+    workers = min(len(models), os.cpu_count() or 1)
+    if workers <= 1:
+        return [partitions(model, vehicles) for model in models]
+    with ThreadPoolExecutor(workers) as pool:
+        return list(pool.map(lambda model: partitions(model, vehicles), models))
+
+
 def plan_vrp(problem: Problem) -> FlightPlan:
     """The default: the best of several fleet plans, each judged as flown (README: "The
     default planner").
@@ -241,12 +256,12 @@ def plan_vrp(problem: Problem) -> FlightPlan:
         models: tuple[float, ...] = ROUTING_SHARES_OF_RADIUS
         if m <= SMALL_FLEET:
             models = (*models, *SMALL_FLEET_SHARES_OF_RADIUS)
-        for share_of_radius in models:
-            model = routing_model(problem, visits, share_of_radius)
-            # Each from scratch: a search started from the best plan so far found the same
-            # partitions again (tried: 9 of the bench's 24 fields with m <= 3 got longer).
+        # Each from scratch: a search started from the best plan so far found the same
+        # partitions again (tried: 9 of the bench's 24 fields with m <= 3 got longer).
+        routings = [routing_model(problem, visits, share) for share in models]
+        for found in _partitions_of(routings, m):
             before = len(ranked)
-            for shares in partitions(model, m):
+            for shares in found:
                 consider([cost(share)[1] for share in shares])
             if len(ranked) > before and m <= SMALL_FLEET:
                 model_bests.append(min(ranked[before:], key=lambda c: c[0]))
