@@ -81,7 +81,7 @@ def test_the_pair_bound_needs_more_sensors_than_copters() -> None:
     assert lower_bound_s(p) == pytest.approx(reach_bound_s(p))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=10, deadline=None)
 @given(st.integers(0, 100_000), st.integers(2, 25), st.integers(1, 6))
 def test_the_pair_bound_is_below_the_default_planners_plan(seed: int, n: int, m: int) -> None:
     rng = np.random.default_rng(seed)

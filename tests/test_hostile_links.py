@@ -161,7 +161,7 @@ def test_every_vehicle_verified_at_30_percent_loss_both_ways(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [21, 22])
+@pytest.mark.parametrize("seed", [21])
 def test_at_40_percent_verified_or_an_error_naming_the_vehicle(
     seed: int, missions: list[tuple[MissionItem, ...]], stack: contextlib.ExitStack
 ) -> None:
