@@ -65,22 +65,14 @@ def _c_library() -> Any:
     from mavsdk.cmavsdk_loader import _cmavsdk_lib as lib
     from mavsdk.types import InterceptJsonCallback
 
-    lib.mavsdk_subscribe_outgoing_messages_json.argtypes = [
-        ctypes.c_void_p,
-        InterceptJsonCallback,
-        ctypes.c_void_p,
-    ]
-    lib.mavsdk_subscribe_outgoing_messages_json.restype = ctypes.c_void_p
-    lib.mavsdk_unsubscribe_outgoing_messages_json.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    lib.mavsdk_unsubscribe_outgoing_messages_json.restype = None
-    lib.mavsdk_subscribe_incoming_messages_json.argtypes = [
-        ctypes.c_void_p,
-        InterceptJsonCallback,
-        ctypes.c_void_p,
-    ]
-    lib.mavsdk_subscribe_incoming_messages_json.restype = ctypes.c_void_p
-    lib.mavsdk_unsubscribe_incoming_messages_json.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    lib.mavsdk_unsubscribe_incoming_messages_json.restype = None
+    # The JSON interceptors of both directions (the C API's names; not in the Python layer).
+    for way in ("outgoing", "incoming"):
+        subscribe = getattr(lib, f"mavsdk_subscribe_{way}_messages_json")
+        subscribe.argtypes = [ctypes.c_void_p, InterceptJsonCallback, ctypes.c_void_p]
+        subscribe.restype = ctypes.c_void_p
+        unsubscribe = getattr(lib, f"mavsdk_unsubscribe_{way}_messages_json")
+        unsubscribe.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        unsubscribe.restype = None
     lib.mavsdk_configuration_set_mav_type.argtypes = [ctypes.c_void_p, ctypes.c_uint8]
     lib.mavsdk_configuration_set_mav_type.restype = None
     return lib
