@@ -14,7 +14,7 @@ from ftpgcs.planning.flown import flown_times_s
 from ftpgcs.planning.plan import LegKind
 from ftpgcs.planning.problem import FlightRules, Problem, Radio
 from ftpgcs.planning.radio import leg_data
-from ftpgcs.planning.route import Stop, legs_for, stops_of
+from ftpgcs.planning.route import Stop, legs_for
 from ftpgcs.planning.solve import certify
 from ftpgcs.scenario import load_scenario
 
@@ -82,17 +82,6 @@ def test_with_whole_second_hovers_a_visit_dives_less_into_the_same_held_time() -
     assert np.all(hover <= np.ceil(free_hover) - depths._MARGIN_S + 1e-6)
 
 
-def test_stops_of_undoes_legs_for() -> None:
-    problem = _hover_field(2.0)
-    stops = [
-        Stop(0.0, 0.0, 2, 40.0, 5.0),  # a visit right over the base
-        Stop(350.0, 20.0),
-        Stop(390.0, 5.0, 0, 10.0, 30.0),
-        Stop(10.0, 450.0, 1, None, 4.0),
-    ]
-    assert stops_of(legs_for(stops, problem.fleet)) == stops
-
-
 def test_settled_routes_collect_everything_and_fly_no_longer() -> None:
     rules = FlightRules(acceptance_radius_m=2.0, min_stop_s=1.0, hover_step_s=1.0)
     problem = _hover_field(2.0, rules).with_position_error(2.5)
@@ -121,10 +110,10 @@ def test_settled_routes_collect_everything_and_fly_no_longer() -> None:
     assert hovers and all(h % 1.0 <= 1.0 - 0.9 * depths._MARGIN_S for h in hovers)
 
 
-def test_the_default_planner_settles_ftpm_dives_on_a_hover_heavy_field() -> None:
-    # hover-n20-m1: FTPM's plan is the shortest tour; with its dives settled for ArduCopter's
-    # whole-second hovers the missions as built are shorter than FTPM's own.
-    scenario = load_scenario(SUITE / "hover-n20-m1-i0.toml")
+def test_the_default_planner_beats_ftpm_on_a_hover_heavy_field_by_settled_depths() -> None:
+    # hover-n50-m1: one copter, and FTPM's tour is the shortest there is; with every dive
+    # settled for ArduCopter's whole-second hovers the missions as built are shorter.
+    scenario = load_scenario(SUITE / "hover-n50-m1-i0.toml")
     ftpm = compare.fly(scenario, "ftpm", 2.5)
     vrp = compare.fly(scenario, "vrp", 2.5)
     assert ftpm.ok and vrp.ok, (ftpm.error, vrp.error)

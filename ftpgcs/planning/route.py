@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from ftpgcs.planning.plan import Leg, LegKind, Point
 from ftpgcs.planning.problem import Fleet
@@ -65,27 +65,3 @@ def legs_for(stops: Sequence[Stop], fleet: Fleet, start: Point | None = None) ->
         legs.append(Leg(LegKind.RETURN, here, home))
     legs.append(Leg(LegKind.LAND, home, (0.0, 0.0, 0.0)))
     return tuple(legs)
-
-
-def stops_of(legs: Sequence[Leg]) -> list[Stop]:
-    """The stops that ``legs_for`` turns into these legs (the inverse, for a plan given as
-    legs): each transit's end, with the dive and hover of the visit made there."""
-    stops: list[Stop] = []
-    for leg in legs:
-        if leg.kind is LegKind.TRANSIT:
-            stops.append(Stop(leg.end[0], leg.end[1]))
-        elif leg.kind in (LegKind.DIVE, LegKind.HOVER) and leg.sensor is not None:
-            here = stops[-1] if stops else None
-            if (
-                here is None
-                or math.hypot(here.east_m - leg.start[0], here.north_m - leg.start[1]) > _SAME_M
-                or here.sensor not in (None, leg.sensor)
-            ):
-                here = Stop(leg.start[0], leg.start[1])  # a visit where the last one was
-                stops.append(here)
-            if leg.kind is LegKind.DIVE:
-                here = replace(here, sensor=leg.sensor, hover_alt_m=leg.end[2])
-            else:
-                here = replace(here, sensor=leg.sensor, hover_s=leg.hover_s)
-            stops[-1] = here
-    return stops

@@ -27,7 +27,7 @@ from ftpgcs.planning.pps import (
     ppsa,
 )
 from ftpgcs.planning.problem import Problem
-from ftpgcs.planning.route import Stop, legs_for, stops_of
+from ftpgcs.planning.route import Stop, legs_for
 from ftpgcs.planning.tour import candidate_tours, lkh_tspn, retoured
 from ftpgcs.planning.tspn import tspn_candidates
 from ftpgcs.planning.vrp import (
@@ -293,12 +293,6 @@ def plan_vrp(problem: Problem) -> FlightPlan:
         note = "vrp: FTPM's plan was the shortest and is kept"
         ftpm = replace(ftpm, algorithm="vrp", notes=(*ftpm.notes, note))
         ranked.append((rank(ftpm), [], ftpm))
-        if min(ranked, key=lambda c: c[0])[2] is ftpm:
-            # Where FTPM's plan is the best, its dives can still be settled for its legs.
-            routes = [stops_of(v.legs) for v in ftpm.vehicles]
-            settled = settle_depths(problem, routes)
-            if settled != routes:
-                consider(settled)
     return min(ranked, key=lambda c: c[0])[2]
 
 
