@@ -32,6 +32,7 @@ from ftpgcs.bench.suite import Target, default_suite_dir, family_order, load_sui
 from ftpgcs.errors import InputError
 from ftpgcs.items import Firmware
 from ftpgcs.mission import build_missions, flown_problem
+from ftpgcs.planning.bounds import reach_bound_s
 from ftpgcs.planning.evaluate import Evaluation, evaluate
 from ftpgcs.planning.problem import Problem
 from ftpgcs.scenario import Scenario, load_scenario
@@ -168,23 +169,6 @@ class CompareResult:
 
 Progress = Callable[[int, int, CaseResult], None]
 """Called as progress(done, total, case) after every scenario."""
-
-
-def reach_bound_s(problem: Problem) -> float:
-    """The farthest disk's round trip, take-off and landing included: no fleet beats it.
-
-    >>> from ftpgcs.planning.problem import Fleet, Radio, Sensor
-    >>> fleet = Fleet(1, 60.0, 10.0, 10.0, 2.0)  # r = 80 m
-    >>> problem = Problem(Radio(100.0, 2.0, 80.0, 3.0), fleet, (Sensor("a", 580.0, 0.0, 1.0),))
-    >>> reach_bound_s(problem)  # 2 * 60 / 2 + 2 * 500 / 10
-    160.0
-    """
-    fleet = problem.fleet
-    far_m = float(np.max(np.hypot(problem.xy_m[:, 0], problem.xy_m[:, 1])))
-    return (
-        2.0 * fleet.cruise_alt_m / fleet.vertical_speed_m_s
-        + 2.0 * max(far_m - problem.disk_radius_m, 0.0) / fleet.horizontal_speed_m_s
-    )
 
 
 class _Rejected(Exception):

@@ -117,7 +117,7 @@ def pair_bound_s(problem: Problem) -> float:
     if n <= m:
         return 0.0
     r = problem.disk_radius_m
-    out = np.maximum(np.hypot(*problem.xy_m.T) - r, 0.0)
+    out = _gaps_from_base_m(problem)
     keep = np.argsort(-out, kind="stable")[: min(n, max(PAIR_CANDIDATES, 4 * (m + 1)))]
     xy, out = problem.xy_m[keep], out[keep]
     between = np.maximum(np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)) - 2 * r, 0)
@@ -158,9 +158,13 @@ def reach_bound_s(problem: Problem) -> float:
     """The reach bound alone: some copter flies to the farthest disk and back, climbs
     included. Where a plan's longest mission meets it, no fleet of any size does better."""
     fleet = problem.fleet
-    gap = np.maximum(np.hypot(*problem.xy_m.T) - problem.disk_radius_m, 0.0)
     vertical = 2.0 * fleet.cruise_alt_m / fleet.vertical_speed_m_s
-    return vertical + 2.0 * float(np.max(gap)) / fleet.horizontal_speed_m_s
+    return vertical + 2.0 * float(np.max(_gaps_from_base_m(problem))) / fleet.horizontal_speed_m_s
+
+
+def _gaps_from_base_m(problem: Problem) -> FloatArray:
+    """Per sensor, how far the base is from its disk (0 for a disk over the base)."""
+    return np.asarray(np.maximum(np.hypot(*problem.xy_m.T) - problem.disk_radius_m, 0.0))
 
 
 def paper_lower_bound_s(problem: Problem, ppsa_times_s: FloatArray) -> float:
