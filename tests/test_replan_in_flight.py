@@ -137,7 +137,8 @@ def test_the_report_shows_the_re_plan_and_counts_no_data_of_the_lost_copter(
     # The timeline: take-offs, the re-plan, the landings, in order.
     timeline = report.split("timeline (wall-clock seconds from the first take-off):\n")[1]
     events = [line.split(" s  ", 1)[1] for line in timeline.splitlines() if " s  " in line]
-    assert events[:3] == [f"vehicle {k} takes off" for k in (1, 2, 3)]
+    # The three take off together: which the listener hears first is the scheduler's choice.
+    assert sorted(events[:3]) == [f"vehicle {k} takes off" for k in (1, 2, 3)]
     assert events[3].startswith("re-plan: vehicle 2 (silent for ")
     assert sorted(events[4:]) == ["vehicle 1 lands at the base", "vehicle 3 lands at the base"]
     doc = json.loads((tmp_path / "log" / "report.json").read_text())

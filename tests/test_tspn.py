@@ -82,6 +82,30 @@ def test_touching_point_on_a_chord_and_on_the_circle() -> None:
     assert pts[1] == pytest.approx([0.0, R], abs=1e-4)  # a flat minimum: mm is plenty
 
 
+def test_few_and_many_rows_give_the_same_touching_points() -> None:
+    # Small batches run row by row in plain floats, large ones in numpy: the same search.
+    rng = np.random.default_rng(7)
+    prev, nxt, centres = (rng.uniform(-1000, 1000, (60, 2)) for _ in range(3))
+    radii = rng.uniform(5.0, 80.0, 60)
+    together = best_touching_points(prev, nxt, centres, radii)
+    one_by_one = np.vstack(
+        [
+            best_touching_points(prev[i : i + 1], nxt[i : i + 1], centres[i : i + 1], radii[i])
+            for i in range(60)
+        ]
+    )
+    np.testing.assert_allclose(one_by_one, together, atol=1e-5)
+    on_circle = np.hypot(*(together - centres).T)
+    assert np.all(on_circle <= radii + 1e-9)
+    # and each is the best point of its circle, by a fine scan of both
+    theta = np.linspace(0.0, 2 * np.pi, 20001)
+    for i in range(0, 60, 7):
+        ring = centres[i] + radii[i] * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+        scan = np.hypot(*(ring - prev[i]).T) + np.hypot(*(ring - nxt[i]).T)
+        found = np.hypot(*(one_by_one[i] - prev[i])) + np.hypot(*(one_by_one[i] - nxt[i]))
+        assert found <= scan.min() + 1e-6
+
+
 def test_a_single_disk_is_touched_at_its_nearest_point() -> None:
     tour = solve_tspn(np.array([[300.0, 400.0]]), R, np.zeros(2))
     assert tour.length_m == pytest.approx(2 * (500.0 - R), rel=1e-9)

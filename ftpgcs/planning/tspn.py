@@ -342,12 +342,22 @@ class _LocalSearch:
 
 _ARC_SAMPLES = 9
 _GOLDEN_STEPS = 24  # the bracket (a quarter of the arc at most) shrinks to ~1e-5 of itself
+_GOLDEN = (math.sqrt(5) - 1) / 2
+_SCALAR_ROWS = 24
+"""Below this many rows the search runs row by row in plain floats: numpy's per-call cost
+dominates small arrays (measured: 5 rows 0.37 ms in numpy, 0.07 ms row by row; even at 20
+rows), and a copter's share of a fleet plan is touched a few rows at a time, thousands of
+times. Both paths do the same arithmetic and give the same points."""
 
 
 def _best_on_circle(
     a: FloatArray, b: FloatArray, c: FloatArray, r: float | FloatArray
 ) -> FloatArray:
     """Per row, the point of circle (c, r) minimising |a - p| + |p - b| (a, b outside)."""
+    if len(a) < _SCALAR_ROWS:
+        radius = np.broadcast_to(np.asarray(r, dtype=float), (len(a),))
+        rows = zip(a.tolist(), b.tolist(), c.tolist(), radius.tolist(), strict=True)
+        return np.array([_best_on_circle_row(*row) for row in rows]).reshape(-1, 2)
     ax, ay = a[:, 0] - c[:, 0], a[:, 1] - c[:, 1]
     bx, by = b[:, 0] - c[:, 0], b[:, 1] - c[:, 1]
     ta = np.arctan2(ay, ax)
@@ -364,7 +374,7 @@ def _best_on_circle(
     k = np.argmin(costs, axis=0)
     lo = ta + span * fr[np.maximum(k - 1, 0)]
     hi = ta + span * fr[np.minimum(k + 1, _ARC_SAMPLES - 1)]
-    g = (math.sqrt(5) - 1) / 2
+    g = _GOLDEN
     x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
     f1, f2 = cost(x1), cost(x2)
     for _ in range(_GOLDEN_STEPS):  # one new cost per step: the other inner point is kept
@@ -377,6 +387,38 @@ def _best_on_circle(
         f1, f2 = np.where(left, f, f2), np.where(left, f1, f)
     theta = 0.5 * (lo + hi)
     return np.stack([c[:, 0] + r * np.cos(theta), c[:, 1] + r * np.sin(theta)], axis=1)
+
+
+def _best_on_circle_row(
+    a: list[float], b: list[float], c: list[float], r: float
+) -> tuple[float, float]:
+    """_best_on_circle for one row, in plain floats (the same steps)."""
+    ax, ay, bx, by = a[0] - c[0], a[1] - c[1], b[0] - c[0], b[1] - c[1]
+    ta = math.atan2(ay, ax)
+    span = (math.atan2(by, bx) - ta + math.pi) % (2 * math.pi) - math.pi
+
+    def cost(theta: float) -> float:
+        px, py = r * math.cos(theta), r * math.sin(theta)
+        return math.hypot(ax - px, ay - py) + math.hypot(bx - px, by - py)
+
+    last = _ARC_SAMPLES - 1
+    costs = [cost(ta + span * (j / last)) for j in range(_ARC_SAMPLES)]
+    k = min(range(_ARC_SAMPLES), key=costs.__getitem__)
+    lo, hi = ta + span * (max(k - 1, 0) / last), ta + span * (min(k + 1, last) / last)
+    g = _GOLDEN
+    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    f1, f2 = cost(x1), cost(x2)
+    for _ in range(_GOLDEN_STEPS):
+        if f1 <= f2:  # the minimum lies in [lo, x2]
+            hi, x2, f2 = x2, x1, f1
+            x1 = hi - g * (hi - lo)
+            f1 = cost(x1)
+        else:
+            lo, x1, f1 = x1, x2, f2
+            x2 = lo + g * (hi - lo)
+            f2 = cost(x2)
+    theta = 0.5 * (lo + hi)
+    return c[0] + r * math.cos(theta), c[1] + r * math.sin(theta)
 
 
 def best_touching_points(
