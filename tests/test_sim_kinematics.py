@@ -122,14 +122,19 @@ def test_tangent_round_trip_and_distance() -> None:
 
 
 def test_kinematics_shares_no_code_with_the_planner() -> None:
-    tree = ast.parse(Path(kinematics.__file__).read_text())
-    imported = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            imported |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            imported.add(node.module)
-    assert not {m for m in imported if m.startswith("ftpgcs")}, imported
+    # A package now: each of its modules imports only its siblings (relative imports).
+    modules = sorted(Path(kinematics.__file__).parent.glob("*.py"))
+    assert len(modules) > 1
+    for module in modules:
+        tree = ast.parse(module.read_text())
+        imported = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                imported |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                imported.add("." * node.level + (node.module or ""))
+        outside = {m for m in imported if m.startswith(("ftpgcs", ".."))}
+        assert not outside, (module.name, imported)
 
 
 # --- legs in a mission ---------------------------------------------------------------------

@@ -1,38 +1,115 @@
-"""A simulated vehicle's MAVSDK side: its autopilot instance, interceptors and signing gate.
+"""A simulated vehicle's MAVSDK side: the autopilot instance that the vehicle owns and drives.
 
-MAVSDK (``mavsdk`` 4.x) runs the autopilot's protocol; what its Python layer does not wrap is
-reached through its C library with ctypes here: the JSON message interceptors (which the
-vehicle uses to replace or drop some of MAVSDK's messages, see sim/vehicle.py) and the MAV_TYPE
-of its configuration.
+MAVSDK (``mavsdk`` 4.x) runs the autopilot's protocol: ``MissionRawServer`` receives, stores
+and serves missions and tracks the current item, ``ActionServer`` answers ARM/DISARM,
+NAV_TAKEOFF and (PX4 flavour) DO_SET_MODE, ``TelemetryServer`` publishes, and
+``MavlinkDirectServer`` sends what we build and takes the commands MAVSDK does not answer.
+What its Python layer does not wrap is reached through its C library with ctypes here: the
+JSON message interceptors (which the vehicle uses to replace or drop some of MAVSDK's
+messages, see sim/filters.py) and the MAV_TYPE of its configuration.
 
-Signing: MAVSDK has no MAVLink 2 signing, and its interceptors see decoded messages, not
-signatures. So a signing vehicle runs MAVSDK on a ``raw://`` connection and owns its UDP port
-(``SigningGate``): what comes in is checked with pymavlink against the key and passed on to
-MAVSDK with the signature taken off, what MAVSDK sends goes out signed. As on ArduPilot's
-SERIAL1 and up, unsigned and wrongly signed messages are ignored (RADIO_STATUS and RADIO
-excepted) and counted (``signing_ignored``), and a signed SETUP_SIGNING replaces the key.
+This is the only module that touches MAVSDK's types. The vehicle hands a ``MavsdkLink`` its
+``LinkConfig`` and ``LinkHandlers`` (plain callbacks, called with plain values: items, seqs,
+flags, a ``CommandRequest``) and drives it through a few methods (send, publish, complete the
+item, set what ActionServer may allow); the link never sees the vehicle. A signing vehicle's
+link runs on ``raw://`` behind a ``SigningGate`` (sim/signing_gate.py).
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
-import hashlib
 import json
-import select
-import socket
-import struct
 import threading
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 from ftpgcs.errors import InputError
-from ftpgcs.link.signing import signing_timestamp
-from ftpgcs.sim.kinematics import Flavour
-
-if TYPE_CHECKING:
-    from ftpgcs.sim.vehicle import SimVehicle
+from ftpgcs.sim.kinematics import Item
+from ftpgcs.sim.signing_gate import SigningGate, SigningState
 
 MAV_TYPE_QUADROTOR = 2
+
+
+class JsonMessage(Protocol):
+    """A message as MAVSDK's JSON interceptors hand it over (on its I/O threads)."""
+
+    @property
+    def message_name(self) -> bytes: ...
+
+    @property
+    def fields_json(self) -> bytes: ...
+
+    @property
+    def system_id(self) -> int: ...
+
+    @property
+    def component_id(self) -> int: ...
+
+
+@dataclass(frozen=True)
+class CommandRequest:
+    """A COMMAND_LONG or COMMAND_INT that the vehicle answers itself."""
+
+    name: str
+    command: int
+    params: tuple[float, ...]
+    """param1..param7 (COMMAND_INT: param1..param4, then x, y, z)."""
+    system_id: int
+    component_id: int
+
+
+@dataclass(frozen=True)
+class TelemetrySample:
+    """What the 1 Hz SYS_STATUS, BATTERY_STATUS, EXTENDED_SYS_STATE and GPS_RAW_INT say."""
+
+    voltage_v: float
+    remaining: float
+    """Battery charge left, 0..1."""
+    landed_state: int
+    """MAV_LANDED_STATE."""
+    time_us: int
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    speed_m_s: float
+    heading_deg: float
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """Who the autopilot is and where its link is."""
+
+    sysid: int
+    url: str
+    """In MAVSDK's spelling (``mavsdk_url``)."""
+    own_commands: frozenset[int]
+    """The commands the vehicle takes and answers itself (through MavlinkDirectServer)."""
+    flight_modes: bool
+    """Whether ActionServer's flight mode changes reach the vehicle (PX4's DO_SET_MODE)."""
+
+
+@dataclass(frozen=True)
+class LinkHandlers:
+    """The vehicle's side of the link: what MAVSDK's threads call, with plain values.
+
+    The interceptors (``outgoing``, ``incoming``: True lets the message through) run on
+    MAVSDK's I/O threads and must be quick and take no locks; the rest run on its callback
+    thread. A mission is handed over only when its upload succeeded and it has mission items.
+    """
+
+    outgoing: Callable[[JsonMessage], bool]
+    incoming: Callable[[JsonMessage], bool]
+    mission: Callable[[list[Item]], None]
+    current_item: Callable[[int], None]
+    clear_all: Callable[[], None]
+    arm_disarm: Callable[[bool, bool], None]
+    """(arm, force)."""
+    takeoff: Callable[[], None]
+    flight_mode: Callable[[int], None]
+    """ActionServer's FlightMode number."""
+    command: Callable[[CommandRequest], None]
 
 
 def mavsdk_url(url: str) -> str:
@@ -78,168 +155,12 @@ def _c_library() -> Any:
     return lib
 
 
-_IFLAG_SIGNED = 0x01
-_SIGNATURE_LEN = 13
-_UNSIGNED_ACCEPTED = frozenset({109, 166})  # RADIO_STATUS, RADIO: ArduPilot takes them unsigned
-_crc_extras: dict[int, int] = {}
-
-
-def _crc_extra(frame: bytes) -> int | None:
-    """The CRC_EXTRA of a MAVLink 2 frame's message id: pymavlink's, or found from its CRC."""
-    msgid = frame[7] | frame[8] << 8 | frame[9] << 16
-    if msgid not in _crc_extras:
-        from pymavlink.dialects.v20 import ardupilotmega as dialect
-
-        known = dialect.mavlink_map.get(msgid)
-        if known is not None:
-            _crc_extras[msgid] = int(known.crc_extra)
-        else:  # an id pymavlink does not know: the one extra byte that gives the frame's CRC
-            (crc,) = struct.unpack("<H", frame[-2:])
-            for extra in range(256):
-                check = dialect.x25crc(frame[1:-2])
-                check.accumulate(bytes([extra]))
-                if check.crc == crc:
-                    _crc_extras[msgid] = extra
-                    break
-    return _crc_extras.get(msgid)
-
-
-def _with_flags(frame: bytes, signed: bool) -> bytes | None:
-    """An unsigned MAVLink 2 frame with the signed flag set or cleared and its CRC redone."""
-    from pymavlink.dialects.v20 import ardupilotmega as dialect
-
-    extra = _crc_extra(frame)
-    if extra is None:
-        return None
-    buf = bytearray(frame)
-    buf[2] = (buf[2] | _IFLAG_SIGNED) if signed else (buf[2] & ~_IFLAG_SIGNED)
-    check = dialect.x25crc(buf[1:-2])
-    check.accumulate(bytes([extra]))
-    buf[-2:] = struct.pack("<H", check.crc)
-    return bytes(buf)
-
-
-class SigningGate:
-    """A signing vehicle's UDP port, between the ground station and MAVSDK's raw connection."""
-
-    LINK_ID = 1  # ArduPilot signs with its channel number; ours is its SERIAL1
-
-    def __init__(self, vehicle: SimVehicle, mavsdk: Any) -> None:
-        from pymavlink.dialects.v20 import ardupilotmega as dialect
-
-        self._vehicle = vehicle
-        self._mavsdk = mavsdk
-        scheme, _, rest = vehicle.url.partition("://")
-        host, _, port = rest.rpartition(":")
-        self._sock = socket.socket(
-            socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_DGRAM
-        )
-        self._peer: tuple[str, int] | None = None
-        self._listening = scheme == "udpin"
-        if self._listening:
-            self._sock.bind((host, int(port)))
-        else:
-            self._peer = (host, int(port))
-        self._lock = threading.Lock()
-        self._unverified = False
-        self._parser = dialect.MAVLink(None)
-        self._parser.robust_parsing = True
-        self._parser.signing.allow_unsigned_callback = self._unsigned
-        # Now, not the boot's: after a reboot our timestamps must still go up.
-        self._parser.signing.timestamp = signing_timestamp()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(
-            target=self._receive, name=f"sim-signing-{vehicle.sysid}", daemon=True
-        )
-
-    def start(self) -> None:
-        self._mavsdk.subscribe_raw_bytes_to_be_sent(self._send)
-        self._thread.start()
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
-        self._sock.close()
-
-    def _unsigned(self, _mav: object, msgid: int) -> bool:
-        self._unverified = msgid not in _UNSIGNED_ACCEPTED
-        return not self._unverified
-
-    def _keyed(self) -> None:
-        """Our parser checks against the vehicle's key of the moment (SETUP_SIGNING moves it)."""
-        key = self._vehicle.signing_key
-        signing = self._parser.signing
-        if key is not None and signing.secret_key != key.secret:
-            signing.secret_key = key.secret
-            signing.link_id = self.LINK_ID
-            signing.timestamp = max(signing.timestamp, self._vehicle._signing_timestamp)
-
-    def _send(self, frame: bytes) -> None:
-        """MAVSDK's outgoing frame, signed (MAVSDK's I/O thread)."""
-        peer = self._peer
-        if peer is None or len(frame) < 12 or frame[0] != 0xFD:
-            return  # nobody to send to yet; MAVSDK speaks MAVLink 2 only
-        with self._lock:
-            self._keyed()
-            signing = self._parser.signing
-            buf = _with_flags(frame, signed=True)
-            if buf is None or signing.secret_key is None:
-                return
-            buf += struct.pack("<BQ", signing.link_id, signing.timestamp)[:7]
-            signing.timestamp += 1
-            buf += hashlib.sha256(signing.secret_key + buf).digest()[:6]
-        with contextlib.suppress(OSError):
-            self._sock.sendto(buf, peer)
-
-    def _receive(self) -> None:
-        while not self._stop.is_set():
-            try:
-                ready, _, _ = select.select([self._sock], [], [], 0.1)
-                if not ready:
-                    continue
-                data, source = self._sock.recvfrom(65536)
-            except OSError:
-                return
-            if self._listening:
-                self._peer = source  # as MAVSDK's udpin does: answer where it came from
-            for frame in self._verified(data):
-                self._mavsdk.pass_received_raw_bytes(frame)
-
-    def _verified(self, data: bytes) -> list[bytes]:
-        """The frames of a datagram that pass the signature check, as MAVSDK takes them."""
-        frames: list[bytes] = []
-        with self._lock:
-            self._keyed()
-            for message in self._parser.parse_buffer(data) or []:
-                unverified, self._unverified = self._unverified, False
-                kind = message.get_type()
-                if kind == "BAD_DATA":
-                    if unverified:
-                        self._vehicle.signing_ignored += 1
-                    continue
-                if kind.startswith("UNKNOWN"):
-                    continue  # pymavlink does not check these: unverified
-                if kind == "SETUP_SIGNING":
-                    if message.target_system in (0, self._vehicle.sysid):
-                        self._vehicle._install_key(
-                            bytes(message.secret_key), message.initial_timestamp
-                        )
-                    continue
-                raw = bytes(message.get_msgbuf())
-                if message.get_signed():
-                    stripped = _with_flags(raw[:-_SIGNATURE_LEN], signed=False)
-                    if stripped is None:
-                        continue
-                    raw = stripped
-                frames.append(raw)
-        return frames
-
-
 class MavsdkLink:
     """One MAVSDK autopilot instance with its plugins, subscriptions and interceptors."""
 
-    def __init__(self, vehicle: SimVehicle) -> None:
+    def __init__(
+        self, config: LinkConfig, handlers: LinkHandlers, signing: SigningState | None = None
+    ) -> None:
         from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
         from mavsdk.plugins.action_server import ActionServer, AllowableFlightModes
         from mavsdk.plugins.mavlink_direct_server import MavlinkDirectServer
@@ -247,26 +168,28 @@ class MavsdkLink:
         from mavsdk.plugins.telemetry_server import TelemetryServer
         from mavsdk.types import InterceptJsonCallback
 
+        self._sysid = config.sysid
+        self._handlers = handlers
         self._lib = _c_library()
-        config = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
-        config.system_id = vehicle.sysid
-        self._lib.mavsdk_configuration_set_mav_type(config._handle, MAV_TYPE_QUADROTOR)
-        self.mavsdk = Mavsdk(config)
-        config.destroy()
+        mavsdk_config = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
+        mavsdk_config.system_id = config.sysid
+        self._lib.mavsdk_configuration_set_mav_type(mavsdk_config._handle, MAV_TYPE_QUADROTOR)
+        self.mavsdk = Mavsdk(mavsdk_config)
+        mavsdk_config.destroy()
         self._out_handle: Any = None
         self._in_handle: Any = None
         self._gate: SigningGate | None = None
         try:
-            if vehicle.signing_key is not None:
-                self._gate = SigningGate(vehicle, self.mavsdk)
-            result = self.mavsdk.add_any_connection("raw://" if self._gate else vehicle.url)
+            if signing is not None and signing.key is not None:
+                self._gate = SigningGate(config.url, config.sysid, signing, self.mavsdk)
+            result = self.mavsdk.add_any_connection("raw://" if self._gate else config.url)
             if result != ConnectionResult.SUCCESS:
-                raise InputError(f"simulated vehicle {vehicle.sysid}: {vehicle.url}: {result.name}")
+                raise InputError(f"simulated vehicle {config.sysid}: {config.url}: {result.name}")
             if self._gate is not None:
                 self._gate.start()
             # Keep the ctypes trampolines referenced for as long as they are subscribed.
-            self._out_cb = InterceptJsonCallback(vehicle._outgoing)
-            self._in_cb = InterceptJsonCallback(vehicle._incoming)
+            self._out_cb = InterceptJsonCallback(self._outgoing)
+            self._in_cb = InterceptJsonCallback(self._incoming)
             self._out_handle = self._lib.mavsdk_subscribe_outgoing_messages_json(
                 self.mavsdk._handle, self._out_cb, None
             )
@@ -274,35 +197,97 @@ class MavsdkLink:
                 self.mavsdk._handle, self._in_cb, None
             )
             component = self.mavsdk.server_component()
-            self.mission = MissionRawServer(component)
-            self.telemetry = TelemetryServer(component)
-            self.action = ActionServer(component)
-            self.direct = MavlinkDirectServer(component)
-            self.action.set_allowable_flight_modes(
+            self._mission = MissionRawServer(component)
+            self._telemetry = TelemetryServer(component)
+            self._action = ActionServer(component)
+            self._direct = MavlinkDirectServer(component)
+            self._action.set_allowable_flight_modes(
                 AllowableFlightModes(True, True, True, True, True, True, True)
             )
-            self.mission.subscribe_incoming_mission(vehicle._on_mission)
-            self.mission.subscribe_current_item_changed(vehicle._on_current_item)
-            self.mission.subscribe_clear_all(vehicle._on_clear_all)
-            self.action.subscribe_arm_disarm(vehicle._on_arm_disarm)
-            self.action.subscribe_takeoff(vehicle._on_takeoff)
-            if vehicle.firmware is Flavour.PX4:
-                self.action.subscribe_flight_mode_change(vehicle._on_px4_mode)
-            for command in vehicle._own_commands:
-                self.direct.subscribe_command(command, vehicle._on_command)
+            self._mission.subscribe_incoming_mission(self._on_mission)
+            self._mission.subscribe_current_item_changed(self._on_current_item)
+            self._mission.subscribe_clear_all(self._on_clear_all)
+            self._action.subscribe_arm_disarm(self._on_arm_disarm)
+            self._action.subscribe_takeoff(self._on_takeoff)
+            if config.flight_modes:
+                self._action.subscribe_flight_mode_change(self._on_flight_mode)
+            for command in config.own_commands:
+                self._direct.subscribe_command(command, self._on_command)
         except BaseException:
             self.close()
             raise
 
-    def send(
-        self, name: str, sysid: int, fields: dict[str, Any], target: tuple[int, int] = (0, 0)
-    ) -> None:
+    # -- what the vehicle does with it --------------------------------------------------------
+
+    def send(self, name: str, fields: dict[str, Any], target: tuple[int, int] = (0, 0)) -> None:
         from mavsdk.plugins.mavlink_direct_server import MavlinkMessage
 
         with contextlib.suppress(Exception):  # a link being closed under us: the datagram is lost
-            self.direct.send_message(
-                MavlinkMessage(name, sysid, 1, target[0], target[1], json.dumps(fields))
+            self._direct.send_message(
+                MavlinkMessage(name, self._sysid, 1, target[0], target[1], json.dumps(fields))
             )
+
+    def complete_current_item(self) -> None:
+        """MISSION_ITEM_REACHED for the current item, then MISSION_CURRENT for the next."""
+        with contextlib.suppress(Exception):
+            self._mission.set_current_item_complete()
+
+    def report_disarmed(self) -> None:
+        """The vehicle disarmed by itself: ActionServer's armed state follows."""
+        with contextlib.suppress(Exception):
+            self._action.set_armed_state(False)
+
+    def publish_landed_state(self, landed_state: int) -> None:
+        """EXTENDED_SYS_STATE with this MAV_LANDED_STATE (a multicopter's)."""
+        from mavsdk.plugins.telemetry_server import LandedState as MavsdkLanded
+        from mavsdk.plugins.telemetry_server import VtolState
+
+        with contextlib.suppress(Exception):
+            self._telemetry.publish_extended_sys_state(VtolState.MC, MavsdkLanded(landed_state))
+
+    def publish_telemetry(self, sample: TelemetrySample) -> None:
+        """SYS_STATUS, BATTERY_STATUS, EXTENDED_SYS_STATE and GPS_RAW_INT from ``sample``."""
+        from mavsdk.plugins.telemetry_server import (
+            Battery,
+            FixType,
+            GpsInfo,
+            RawGps,
+            VtolState,
+        )
+        from mavsdk.plugins.telemetry_server import LandedState as MavsdkLanded
+
+        t = self._telemetry
+        with contextlib.suppress(Exception):
+            battery = Battery(sample.voltage_v, sample.remaining)
+            t.publish_sys_status(battery, True, True, True, True, True)
+            t.publish_battery(battery)
+            t.publish_extended_sys_state(VtolState.MC, MavsdkLanded(sample.landed_state))
+            t.publish_raw_gps(
+                RawGps(
+                    timestamp_us=sample.time_us,
+                    latitude_deg=sample.lat_deg,
+                    longitude_deg=sample.lon_deg,
+                    absolute_altitude_m=sample.alt_amsl_m,
+                    hdop=0.7,
+                    vdop=1.0,
+                    velocity_m_s=sample.speed_m_s,
+                    cog_deg=sample.heading_deg,
+                    altitude_ellipsoid_m=sample.alt_amsl_m,
+                    horizontal_uncertainty_m=0.3,
+                    vertical_uncertainty_m=0.5,
+                    velocity_uncertainty_m_s=0.1,
+                    heading_uncertainty_deg=1.0,
+                    yaw_deg=sample.heading_deg,
+                ),
+                GpsInfo(14, FixType.FIX_3D),
+            )
+
+    def set_permissions(self, armable: bool, takeoff: bool, disarmable: bool) -> None:
+        """What ActionServer may accept now, so that its ACKs say what the vehicle would."""
+        with contextlib.suppress(Exception):
+            self._action.set_armable(armable, True)
+            self._action.set_allow_takeoff(takeoff)
+            self._action.set_disarmable(disarmable, True)
 
     def close(self) -> None:
         if self._gate is not None:
@@ -315,6 +300,94 @@ class MavsdkLink:
                 self._lib.mavsdk_unsubscribe_incoming_messages_json(handle, self._in_handle)
         self._out_handle = self._in_handle = None
         self.mavsdk.destroy()
+
+    # -- MAVSDK's threads: from its types to plain values -------------------------------------
+
+    def _outgoing(self, message: Any, _user_data: Any) -> int:
+        """1: send this message, 0: drop it (an exception sends it: MAVSDK must not see one)."""
+        try:
+            return 1 if self._handlers.outgoing(message) else 0
+        except Exception:
+            return 1
+
+    def _incoming(self, message: Any, _user_data: Any) -> int:
+        try:
+            return 1 if self._handlers.incoming(message) else 0
+        except Exception:
+            return 1
+
+    def _on_mission(self, result: Any, plan: Any, _user_data: Any) -> None:
+        from mavsdk.plugins.mission_raw_server import MissionRawServerResult
+
+        if result != MissionRawServerResult.SUCCESS:
+            return
+        raw = [i for i in plan.mission_items if int(i.mission_type) == 0]
+        if len(raw) != len(plan.mission_items) and not raw:
+            return  # a fence or rally upload: nothing to fly
+        items = [
+            Item(
+                int(i.seq),
+                int(i.command),
+                int(i.frame),
+                float(i.param1),
+                float(i.param2),
+                float(i.param3),
+                float(i.param4),
+                int(i.x),
+                int(i.y),
+                float(i.z),
+            )
+            for i in raw
+        ]
+        self._handlers.mission(items)
+
+    def _on_current_item(self, item: Any, _user_data: Any) -> None:
+        self._handlers.current_item(int(item.seq))
+
+    def _on_clear_all(self, _clear_type: Any, _user_data: Any) -> None:
+        self._handlers.clear_all()
+
+    def _on_arm_disarm(self, result: Any, arm_disarm: Any, _user_data: Any) -> None:
+        from mavsdk.plugins.action_server import ActionServerResult
+
+        if result != ActionServerResult.SUCCESS:
+            return
+        self._handlers.arm_disarm(bool(arm_disarm.arm), bool(arm_disarm.force))
+
+    def _on_takeoff(self, result: Any, accepted: Any, _user_data: Any) -> None:
+        from mavsdk.plugins.action_server import ActionServerResult
+
+        if result != ActionServerResult.SUCCESS or not accepted:
+            return
+        self._handlers.takeoff()
+
+    def _on_flight_mode(self, result: Any, mode: Any, _user_data: Any) -> None:
+        from mavsdk.plugins.action_server import ActionServerResult
+
+        if result != ActionServerResult.SUCCESS:
+            return
+        self._handlers.flight_mode(int(mode))
+
+    def _on_command(self, message: Any, _user_data: Any) -> None:
+        try:
+            fields = json.loads(message.fields_json)
+        except ValueError:
+            return
+        command = int(fields.get("command", -1))
+        if message.message_name == "COMMAND_INT":
+            p = [float(fields.get(f"param{k}", 0.0)) for k in range(1, 5)]
+            p += [float(fields.get("x", 0)), float(fields.get("y", 0)), float(fields.get("z", 0.0))]
+        else:
+            p = [float(fields.get(f"param{k}", 0.0)) for k in range(1, 8)]
+        self._handlers.command(
+            CommandRequest(
+                str(message.message_name),
+                command,
+                tuple(p),
+                int(message.system_id),
+                int(message.component_id),
+            )
+        )
 
 
 _QUIETED = threading.Lock()

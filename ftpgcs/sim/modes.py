@@ -2,12 +2,21 @@
 
 ArduCopter numbers its modes itself (ArduCopter/mode.h) and some of them carry HEARTBEAT's
 guided bit; PX4 packs a main and a sub mode into custom_mode (px4_custom_mode.h), and MAVSDK's
-ActionServer has its own FlightMode numbers for them, which ``Px4Mode`` follows.
+ActionServer has its own FlightMode numbers for them, which ``Px4Mode`` follows. HEARTBEAT's
+base_mode flags, which say a little of the mode to any ground station, are here too.
 """
 
 from __future__ import annotations
 
 from enum import IntEnum
+
+# HEARTBEAT's base_mode flags (MAV_MODE_FLAG, common.xml); DO_SET_MODE's param1 is one too.
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_AUTO_ENABLED = 4
+MAV_MODE_FLAG_GUIDED_ENABLED = 8
+MAV_MODE_FLAG_STABILIZE_ENABLED = 16
+MAV_MODE_FLAG_MANUAL_INPUT_ENABLED = 64
+MAV_MODE_FLAG_SAFETY_ARMED = 128
 
 
 class CopterMode(IntEnum):
