@@ -1,5 +1,6 @@
 """Hostile links against ArduCopter SITL: a second ground station uploading at the same time,
-and the autopilot process restarted in the middle of our transfer.
+and the autopilot process restarted in the middle of our transfer (said once, in our words,
+with none of pymavlink's reconnect chatter on the terminal).
 
 Each test starts its own arducopter (instances 8 and 9: others may run instances 1-6 on this
 machine), on loopback, and stops it. Skipped, naming the variables, when ARDUPILOT_SITL and
@@ -226,9 +227,12 @@ def test_second_ground_station_uploading_at_the_same_time(
 def test_autopilot_restarted_during_our_transfer(
     arducopter: Callable[[int], ArduCopter],
     items: tuple[MissionItem, ...],
+    capfd: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
 ) -> None:
     vehicle = arducopter(9)
     links: list[Connection] = []
+    caplog.set_level("WARNING", logger="ftpgcs.link.connection")
     try:
         ours = open_link(vehicle.port(0), links)
         # An old mission on board, so that a half-done upload would show as a mix.
@@ -258,6 +262,14 @@ def test_autopilot_restarted_during_our_transfer(
         else:
             assert result.attempts >= 2
             assert holds(ours, items)  # reported verified: it is what it holds
+        # The restart, said in our words (once down, once up), and none of pymavlink's
+        # "EOF on TCP socket" / "Attempting reconnect" / "... sleeping" on the terminal.
+        url = f"tcp:127.0.0.1:{vehicle.port(0)}"
+        said = [r.getMessage() for r in caplog.records if r.name == "ftpgcs.link.connection"]
+        assert said == [f"{url}: link lost, reconnecting", f"{url}: link back"], said
+        terminal = "".join(capfd.readouterr())
+        for chatter in ("EOF on TCP", "Attempting reconnect", "sleeping", "Connection reset"):
+            assert chatter not in terminal, terminal
     finally:
         for link in links:
             link.close()

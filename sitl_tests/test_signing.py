@@ -1,5 +1,6 @@
 """MAVLink 2 signing against ArduCopter SITL: a key installed with ``ftpgcs setup-signing``,
-then uploads on SERIAL1, which enforces signing once a key is set (SERIAL0 does not)."""
+then uploads on SERIAL1, which enforces signing once a key is set (SERIAL0 does not). And PX4
+SITL's limits: the build here has no MAVLink signing, which ``setup-signing`` must say."""
 
 from __future__ import annotations
 
@@ -12,6 +13,9 @@ import pytest
 
 from ftpgcs.cli import main
 from ftpgcs.errors import InputError
+from ftpgcs.link.connection import Connection
+from ftpgcs.link.mission_protocol import download
+from ftpgcs.link.signing import load_signing_key
 from ftpgcs.sim.sitl import SitlFleet
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,3 +111,38 @@ def test_signing_on_arducopter_sitl(
     code, out, err = run("setup-signing", "--to", serial1, "--signing-key", str(right))
     assert code == 0, err
     assert f"{serial1} now ignores unsigned messages" in out
+
+
+def test_px4_sitl_takes_no_key_and_keeps_accepting_unsigned_messages(
+    keys: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # PX4 gained MAVLink signing after the build here (main of 2025-07): it has no
+    # MAV_SIGN_CFG and ignores SETUP_SIGNING. If a newer build takes the key, this test
+    # fails and docs/signing.md's PX4 section is due a rewrite.
+    right, _ = keys
+    out = tmp_path / "plan"
+    plan = ["plan", str(ROOT / "tests" / "data" / "small.toml"), "--out", str(out)]
+    assert main([*plan, "--firmware", "px4"]) == 0
+    try:
+        # An instance apart from the other SITL tests' (PX4 0.., 6).
+        fleet = SitlFleet("px4", 1, HOME, speedup=2.0, first_instance=8)
+    except InputError as error:
+        pytest.skip(f"PX4 SITL: {error}")
+    capsys.readouterr()
+    with fleet:
+        [url], [sysid] = fleet.urls, fleet.sysids
+        setup = ["setup-signing", "--to", url, "--sysid", str(sysid)]
+        assert main([*setup, "--signing-key", str(right), "--connect-timeout", "30"]) == 3
+        err = capsys.readouterr().err
+        assert "not confirmed" in err and "it still sends unsigned messages" in err, err
+        assert "it did not take the key" in err
+
+        # It answers a signed request all the same (it does not check signatures)...
+        key = load_signing_key(right)
+        with Connection(url, signing=key, accept_unsigned=True) as signed:
+            assert download(signed.vehicle(sysid)) == []  # nothing uploaded yet
+
+        # ...and an unsigned upload is accepted: anyone on its link can change the mission.
+        upload = ["upload", str(out / "vehicle-1.plan"), "--firmware", "px4", "--to", url]
+        assert main([*upload, "--sysids", str(sysid), "--connect-timeout", "15"]) == 0
+        assert "uploaded and verified" in capsys.readouterr().out

@@ -13,6 +13,7 @@ request for item 3 it sends, ``repeat_in={"MISSION_ITEM_INT:2": 1}`` delivers it
 from __future__ import annotations
 
 import random
+import struct
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -170,6 +171,10 @@ class FakeVehicle:
         self.read_back = read_back
         self.mission: list[MissionItem] = list(mission)
         """What the vehicle has stored (changed only by an upload it accepted)."""
+        self.fence: list[MissionItem] = []
+        """Its fence (MAV_MISSION_TYPE_FENCE, or any type but 0), kept apart, read back as sent."""
+        self.mission_type = 0
+        """The mission type of the transfer under way: every reply carries it."""
         self.log: list[Event] = []
         self.outbox: deque[Message] = deque()
         self._mav = dialect.MAVLink(None, srcSystem=sysid, srcComponent=AUTOPILOT_COMPID)
@@ -294,6 +299,7 @@ class FakeVehicle:
     def _handle(self, m: Message) -> None:
         kind = m.get_type()
         if kind == "MISSION_COUNT":
+            self.mission_type = int(m.mission_type)
             self._on_count(int(m.count))
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self._on_item(_item_from(m))
@@ -301,9 +307,17 @@ class FakeVehicle:
             if self.receiving:
                 self._ack(dialect.MAV_MISSION_DENIED)  # ArduPilot: not while an upload runs
                 return
-            stored = list(self.mission)
-            self._served = self.read_back(stored) if self.read_back else stored
-            self._send(self._mav.mission_count_encode(GCS_SYSID, GCS_COMPID, len(self._served), 0))
+            self.mission_type = int(m.mission_type)
+            if self.mission_type != 0:  # a fence (or rally points) is read back as sent
+                self._served = list(self.fence)
+            else:
+                stored = list(self.mission)
+                self._served = self.read_back(stored) if self.read_back else stored
+            self._send(
+                self._mav.mission_count_encode(
+                    GCS_SYSID, GCS_COMPID, len(self._served), self.mission_type
+                )
+            )
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             self._serve(int(m.seq), legacy=kind == "MISSION_REQUEST")
 
@@ -349,7 +363,9 @@ class FakeVehicle:
     def _complete(self) -> None:
         self.receiving = False
         self._last_count = self._count
-        if self.final_ack == ACCEPTED:
+        if self.final_ack == ACCEPTED and self.mission_type != 0:
+            self.fence = self._buffer
+        elif self.final_ack == ACCEPTED:
             self.mission = self._buffer
         self._ack(self.final_ack)
 
@@ -379,7 +395,7 @@ class FakeVehicle:
                     i.x / 1e7,
                     i.y / 1e7,
                     i.z,
-                    0,
+                    i.mission_type,
                 )
             )
             return
@@ -399,7 +415,7 @@ class FakeVehicle:
                 i.x,
                 i.y,
                 i.z,
-                0,
+                i.mission_type,
             )
         )
 
@@ -410,10 +426,10 @@ class FakeVehicle:
             if self.legacy_requests
             else self._mav.mission_request_int_encode
         )
-        self._send(encode(GCS_SYSID, GCS_COMPID, seq, 0))
+        self._send(encode(GCS_SYSID, GCS_COMPID, seq, self.mission_type))
 
     def _ack(self, code: int) -> None:
-        self._send(self._mav.mission_ack_encode(GCS_SYSID, GCS_COMPID, code, 0))
+        self._send(self._mav.mission_ack_encode(GCS_SYSID, GCS_COMPID, code, self.mission_type))
 
     def _send(self, message: Message) -> None:
         decoded = _wire(message, self._mav, self._parse_out)
@@ -504,3 +520,136 @@ def corrupt(seq: int, **changes: Any) -> ReadBack:
         return [replace(i, **changes) if i.seq == seq else i for i in items]
 
     return read_back
+
+
+# -- a vehicle that also flies: commands, parameters, heartbeats ----------------------------
+
+ARMED = dialect.MAV_MODE_FLAG_SAFETY_ARMED
+CUSTOM = dialect.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+_INT_FORMS = {
+    dialect.MAV_PARAM_TYPE_UINT8: "<B",
+    dialect.MAV_PARAM_TYPE_INT8: "<b",
+    dialect.MAV_PARAM_TYPE_INT16: "<h",
+    dialect.MAV_PARAM_TYPE_INT32: "<i",
+}
+
+
+class FakeAutopilot(FakeVehicle):
+    """A FakeVehicle that also answers commands and parameters and sends a HEARTBEAT (and,
+    while it flies the mission, MISSION_CURRENT) every second of fake time.
+
+    ``firmware`` "ardupilot" or "px4" decides its mode numbers, its MAV_AUTOPILOT and how it
+    encodes integer parameters (ArduPilot: the value cast to a float; PX4: the integer's
+    bytes in the float). ``params`` are name -> (value, MAV_PARAM_TYPE); ``stuck`` names
+    parameters that answer a PARAM_SET with their old value. ``ack_lost(command, params)``
+    says whether the COMMAND_ACK of one COMMAND_LONG is lost on its way back; the command
+    takes effect all the same, as on a real vehicle. ``ignored`` commands have no effect and
+    no ACK (a vehicle that never got them).
+    """
+
+    MODES: Mapping[str, Mapping[str, int]] = {
+        "ardupilot": {"GUIDED": 4, "AUTO": 3, "LOITER": 5},
+        "px4": {"LOITER": (4 << 16) | (3 << 24), "MISSION": (4 << 16) | (4 << 24)},
+    }
+
+    def __init__(
+        self,
+        clock: FakeClock,
+        firmware: str,
+        *,
+        params: Mapping[str, tuple[float, int]] | None = None,
+        stuck: Iterable[str] = (),
+        ack_lost: Callable[[int, tuple[float, ...]], bool] | None = None,
+        ignored: Iterable[int] = (),
+        **overrides: Any,
+    ) -> None:
+        super().__init__(clock, **overrides)
+        self.ack_lost = ack_lost
+        self.ignored = set(ignored)
+        self.firmware = firmware
+        self.params = dict(params or {})
+        self.stuck = set(stuck)
+        self.armed = False
+        self.mode = self.MODES[firmware]["LOITER"]
+        self.flying_mission = False
+        self.current_seq = 0
+        self._next_beat = clock.now()
+
+    @property
+    def mission_mode(self) -> int:
+        return self.MODES[self.firmware]["AUTO" if self.firmware == "ardupilot" else "MISSION"]
+
+    def next_due(self) -> float | None:
+        due = super().next_due()
+        return self._next_beat if due is None else min(due, self._next_beat)
+
+    def poll(self) -> None:
+        super().poll()
+        if self.dead or self.clock.now() < self._next_beat:
+            return
+        self._next_beat = self.clock.now() + 1.0
+        mav_autopilot = 3 if self.firmware == "ardupilot" else 12
+        base = CUSTOM | (ARMED if self.armed else 0)
+        self._send(self._mav.heartbeat_encode(2, mav_autopilot, base, self.mode, 4))
+        if self.flying_mission:
+            self.current_seq += 1
+            self._send(self._mav.mission_current_encode(self.current_seq))
+
+    def _handle(self, m: Message) -> None:
+        kind = m.get_type()
+        if kind == "COMMAND_LONG":
+            self._command(int(m.command), float(m.param1), float(m.param2))
+        elif kind == "PARAM_REQUEST_READ":
+            self._param_value(_text(m.param_id))
+        elif kind == "PARAM_SET":
+            name = _text(m.param_id)
+            if name in self.params and name not in self.stuck:
+                _, param_type = self.params[name]
+                self.params[name] = (self._decode(float(m.param_value), param_type), param_type)
+            self._param_value(name)
+        else:
+            super()._handle(m)
+
+    def _command(self, command: int, p1: float, p2: float) -> None:
+        if command in self.ignored:
+            return
+        if command == dialect.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.armed = p1 == 1.0
+        elif command == dialect.MAV_CMD_DO_SET_MODE:
+            self.mode = int(p2)
+        elif command == dialect.MAV_CMD_MISSION_START:
+            self.mode = self.mission_mode
+        self.flying_mission = self.armed and self.mode == self.mission_mode
+        if self.ack_lost is None or not self.ack_lost(command, (p1, p2)):
+            self._send(self._mav.command_ack_encode(command, dialect.MAV_RESULT_ACCEPTED))
+
+    def _param_value(self, name: str) -> None:
+        if name not in self.params:
+            return  # as both firmwares do for a name they do not know
+        value, param_type = self.params[name]
+        index = list(self.params).index(name)
+        wire = self._encode(value, param_type)
+        self._send(
+            self._mav.param_value_encode(
+                name.encode("ascii"), wire, param_type, len(self.params), index
+            )
+        )
+
+    def _encode(self, value: float, param_type: int) -> float:
+        form = _INT_FORMS.get(param_type)
+        if self.firmware != "px4" or form is None:
+            return value
+        raw = struct.pack(form, int(value)).ljust(4, b"\0")
+        return float(struct.unpack("<f", raw)[0])
+
+    def _decode(self, wire: float, param_type: int) -> float:
+        form = _INT_FORMS.get(param_type)
+        if self.firmware != "px4" or form is None:
+            return float(int(wire)) if form is not None else wire
+        raw = struct.pack("<f", wire)
+        return float(struct.unpack(form, raw[: struct.calcsize(form)])[0])
+
+
+def _text(raw: bytes | str) -> str:
+    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
+    return text.rstrip("\x00")

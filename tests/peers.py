@@ -8,7 +8,7 @@ per line, without the extra home item it adds for an ArduPilot target.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -100,3 +100,70 @@ def pymavlink_waypoints(path: Path) -> list[PeerItem]:
             )
         )
     return out
+
+
+class TcpVehicle:
+    """A vehicle on loopback TCP, as ArduPilot SITL serves one: it listens, and sends a
+    HEARTBEAT (sysid ``sysid``) ten times a second to the ground station that connected.
+    ``go_away()`` closes the connection and stops listening (a vehicle switched off);
+    ``come_back()`` listens on the same port again. Use it as a context manager: every
+    socket and thread it opened is closed on exit."""
+
+    def __init__(self, sysid: int = 2) -> None:
+        import socket
+        import threading
+
+        self._socket = socket
+        self._mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
+        self._listener: socket.socket | None = None
+        self._client: socket.socket | None = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self.port = self._listen(0)
+        self._thread = threading.Thread(target=self._serve, name="tcp-vehicle", daemon=True)
+        self._thread.start()
+
+    def _listen(self, port: int) -> int:
+        s = self._socket
+        listener = s.socket(s.AF_INET, s.SOCK_STREAM)
+        listener.setsockopt(s.SOL_SOCKET, s.SO_REUSEADDR, 1)
+        listener.bind(("127.0.0.1", port))
+        listener.listen(1)
+        listener.settimeout(0.05)
+        with self._lock:
+            self._listener = listener
+        return int(listener.getsockname()[1])
+
+    def _serve(self) -> None:
+        beat = self._mav.heartbeat_encode(2, 3, 1, 0, 4)
+        while not self._stop.wait(0.1):
+            with self._lock:
+                listener, client = self._listener, self._client
+            if client is None and listener is not None:
+                try:
+                    client, _ = listener.accept()
+                except OSError:  # the timeout, or closed by go_away
+                    continue
+                with self._lock:
+                    self._client = client
+            if client is not None:
+                with suppress(OSError):
+                    client.sendall(beat.pack(self._mav))
+
+    def go_away(self) -> None:
+        with self._lock:
+            for sock in (self._client, self._listener):
+                if sock is not None:
+                    sock.close()
+            self._client = self._listener = None
+
+    def come_back(self) -> None:
+        self._listen(self.port)
+
+    def __enter__(self) -> TcpVehicle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.go_away()

@@ -142,3 +142,82 @@ def test_bad_link_urls_exit_2(tmp_path: Path, capsys) -> None:
     )
     assert code == 2
     assert "--upload given 3 times for 2 vehicles" in capsys.readouterr().err
+
+
+def _fenced_scenario(tmp_path: Path) -> Path:
+    """small.toml with a [limits] fence round the field."""
+    text = (DATA / "small.toml").read_text()
+    at = text.index("[[sensors]]")
+    box = "[[-35.345, 149.15], [-35.345, 149.18], [-35.38, 149.18], [-35.38, 149.15]]"
+    path = tmp_path / "fenced.toml"
+    limits = f"[limits]\nmax_distance_m = 2000.0\nfence_polygon = {box}\n\n"
+    path.write_text(text[:at] + limits + text[at:])
+    return path
+
+
+def test_enforce_fence_is_passed_on_and_each_vehicle_says_what_it_does_on_a_breach(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from ftpgcs.link import fleet
+    from ftpgcs.link.mission_protocol import TransferResult
+
+    seen: dict[str, object] = {}
+
+    def fake_upload_fleet(targets, missions, firmware, **kwargs):  # type: ignore[no-untyped-def]
+        seen.update(kwargs)
+        fence = [
+            fleet.FenceOutcome(TransferResult(1, 7, True, 7, 0.1)),
+            fleet.FenceOutcome(TransferResult(2, 7, True, 7, 0.1), on_breach="return to launch"),
+        ]
+        return [
+            fleet.VehicleOutcome(
+                t.vehicle, t.sysid, TransferResult(t.sysid, 9, True, 9, 0.2), False, None, fence[k]
+            )
+            for k, t in enumerate(targets)
+        ]
+
+    monkeypatch.setattr(fleet, "upload_fleet", fake_upload_fleet)
+    url = f"udpout:127.0.0.1:{_free_port()}"  # nobody listens: the fake does the uploading
+    scenario = _fenced_scenario(tmp_path)
+    argv = ["plan", str(scenario), "--out", str(tmp_path / "out"), "--upload", url]
+    assert main([*argv, "--enforce-fence"]) == 0
+    out = capsys.readouterr().out
+    assert seen["enforce_fence"] is True
+    assert "vehicle 2: fence enforced: return to launch" in out
+    assert "vehicle 1: fence enforced" not in out
+    assert out.count("fence of 7 items verified") == 2
+    assert main(argv) == 0
+    assert seen["enforce_fence"] is False
+
+
+@pytest.mark.parametrize(
+    ("fenced", "extra", "words"),
+    [
+        (True, ["--backend", "mavsdk"], "--enforce-fence needs the pymavlink backend"),
+        (False, [], "--enforce-fence: the missions carry no fence"),
+    ],
+)
+def test_enforce_fence_is_refused_with_mavsdk_or_without_a_fence_before_any_link(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    fenced: bool,
+    extra: list[str],
+    words: str,
+) -> None:
+    scenario = _fenced_scenario(tmp_path) if fenced else DATA / "small.toml"
+    url = f"udpout:127.0.0.1:{_free_port()}"
+    argv = ["plan", str(scenario), "--out", str(tmp_path / "out"), "--upload", url, *extra]
+    assert main([*argv, "--enforce-fence"]) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1
+    files = [str(tmp_path / "out" / "vehicle-1.plan"), str(tmp_path / "out" / "vehicle-2.plan")]
+    assert main(["upload", *files, "--to", url, *extra, "--enforce-fence"]) == 2
+    assert words in capsys.readouterr().err
+
+
+def test_enforce_fence_without_upload_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["plan", str(_fenced_scenario(tmp_path)), "--out", str(tmp_path), "--enforce-fence"]
+    assert main(argv) == 2
+    assert "--enforce-fence acts on the upload: give --upload too" in capsys.readouterr().err

@@ -12,7 +12,7 @@ from ftpgcs.errors import CommandError
 from ftpgcs.link.commands import ACK_TIMEOUT_S, RETRIES, send_command, start_mission
 from ftpgcs.link.transport import Message
 from ftpgcs.mission import Firmware
-from tests.fakes import FakeClock
+from tests.fakes import FakeAutopilot, FakeClock, FakeLink
 
 ACCEPTED, DENIED, FAILED = (
     dialect.MAV_RESULT_ACCEPTED,
@@ -133,3 +133,45 @@ def test_px4_is_asked_to_stop_the_streams_we_do_not_read_and_ardupilot_is_left_a
     ardupilot = ScriptedAutopilot(FakeClock(), lambda cmd, nth: ACCEPTED)
     quiet_streams(ardupilot, Firmware.ARDUPILOT)
     assert ardupilot.sent == []
+
+
+def _flying(firmware: str, **settings: object) -> tuple[FakeAutopilot, FakeLink]:
+    vehicle = FakeAutopilot(FakeClock(), firmware, **settings)  # type: ignore[arg-type]
+    return vehicle, FakeLink(vehicle)
+
+
+@pytest.mark.parametrize(
+    ("firmware", "start", "p2"),
+    [
+        (Firmware.PX4, dialect.MAV_CMD_MISSION_START, 0.0),
+        (Firmware.ARDUPILOT, dialect.MAV_CMD_DO_SET_MODE, 3.0),  # AUTO
+    ],
+)
+def test_a_lost_mission_start_ack_is_answered_by_a_heartbeat_armed_in_mission_mode(
+    firmware: Firmware, start: int, p2: float
+) -> None:
+    # Every ACK of the step that starts the mission is lost; the vehicle flies the mission
+    # all the same, and says so in its HEARTBEAT: started, and not started again (a second
+    # MISSION_START could restart the mission from its first item).
+    vehicle, link = _flying(firmware.value, ack_lost=lambda cmd, p: cmd == start and p[1] == p2)
+    began = link.clock.now()
+    result = start_mission(link, firmware, 30.0, link.clock)
+    assert vehicle.flying_mission
+    assert result.command == start and not result.acknowledged and result.sends == 1
+    starts = [m for _, m in link.sent_of("COMMAND_LONG") if int(m.command) == start]
+    assert len(starts) == (1 if firmware is Firmware.PX4 else 2)  # ArduPilot: GUIDED, AUTO
+    assert link.clock.now() - began <= ACK_TIMEOUT_S + 1e-9  # the next heartbeat
+
+
+def test_an_acknowledged_start_says_so() -> None:
+    vehicle, link = _flying("px4")
+    result = start_mission(link, Firmware.PX4, 30.0, link.clock)
+    assert result.acknowledged and vehicle.flying_mission
+
+
+def test_a_start_that_never_took_is_still_an_error_when_its_ack_is_lost() -> None:
+    # Armed, but the MISSION_START never arrived: its heartbeat shows it waiting, not flying.
+    vehicle, link = _flying("px4", ignored=[dialect.MAV_CMD_MISSION_START])
+    with pytest.raises(CommandError, match="MISSION_START: no COMMAND_ACK after 6 sends"):
+        start_mission(link, Firmware.PX4, 30.0, link.clock)
+    assert vehicle.armed and not vehicle.flying_mission

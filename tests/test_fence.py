@@ -4,6 +4,7 @@ its validation and verification, and its upload next to the mission."""
 from __future__ import annotations
 
 import json
+import struct
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,14 +12,17 @@ import pytest
 
 from ftpgcs.autopilots import autopilot
 from ftpgcs.cli import main
-from ftpgcs.errors import InputError
+from ftpgcs.errors import CommandError, InputError
 from ftpgcs.fence import Fence, FenceCircle, FencePolygon, fence_from_limits
 from ftpgcs.formats.qgcplan import read_qgc_plan
 from ftpgcs.items import FenceCmd, Firmware, MissionType
 from ftpgcs.link.commands import read_param
+from ftpgcs.link.connection import LinkUrl
+from ftpgcs.link.fleet import VehicleTarget, put_fence, upload_fleet
+from ftpgcs.mission import Mission
 from ftpgcs.scenario import load_scenario
 from ftpgcs.sim.fleet import SimFleet
-from tests.fakes import FakeClock
+from tests.fakes import FakeAutopilot, FakeClock, FakeLink, dialect
 from tests.peers import offline_mission_raw
 
 DATA = Path(__file__).parent / "data"
@@ -228,3 +232,109 @@ def test_validation_names_the_file_for_a_fence_from_limits(tmp_path: Path) -> No
     validate_fence(fence, "x")
     with pytest.raises(InputError, match="x: fence circle 1: radius nan m"):
         validate_fence(Fence(circles=(FenceCircle(-35.0, 149.0, float("nan")),)), "x")
+
+
+# -- --enforce-fence on fakes: the parameters each firmware needs, read back -------------------
+
+INT8, INT32 = dialect.MAV_PARAM_TYPE_INT8, dialect.MAV_PARAM_TYPE_INT32
+_SQUARE = Fence((FencePolygon(((-35.36, 149.16), (-35.36, 149.17), (-35.37, 149.17))),))
+
+
+def _fenced_mission(firmware: Firmware) -> Mission:
+    return Mission(1, firmware, -35.36, 149.16, 584.0, (), fence=_SQUARE)
+
+
+def _ardupilot(**settings: object) -> FakeAutopilot:
+    params = {"FENCE_ENABLE": (0.0, INT8), "FENCE_TYPE": (3.0, INT8), "FENCE_ACTION": (0.0, INT8)}
+    return FakeAutopilot(FakeClock(), "ardupilot", params=params, **settings)  # type: ignore[arg-type]
+
+
+def test_without_enforce_an_ardupilot_with_fence_enable_0_is_only_warned_about() -> None:
+    vehicle = _ardupilot()
+    outcome = put_fence(FakeLink(vehicle), _fenced_mission(Firmware.ARDUPILOT), Firmware.ARDUPILOT)
+    assert outcome.transfer is not None and outcome.on_breach is None
+    assert outcome.warning == "FENCE_ENABLE is 0: it keeps the fence but will not enforce it"
+    assert vehicle.params["FENCE_ENABLE"] == (0.0, INT8)  # nothing set
+
+
+def test_enforce_sets_ardupilot_fence_enable_the_polygon_bit_and_rtl() -> None:
+    vehicle = _ardupilot()
+    link = FakeLink(vehicle)
+    outcome = put_fence(link, _fenced_mission(Firmware.ARDUPILOT), Firmware.ARDUPILOT, enforce=True)
+    assert outcome.warning is None
+    assert outcome.on_breach == "return to launch (land where it is if it cannot)"
+    # The polygon bit is added to what was there (max altitude and the home circle stay).
+    assert {n: v for n, (v, _) in vehicle.params.items()} == {
+        "FENCE_ENABLE": 1.0,
+        "FENCE_TYPE": 7.0,
+        "FENCE_ACTION": 1.0,
+    }
+    # ArduPilot takes an integer cast to a float.
+    sets = {_name(m): float(m.param_value) for _, m in link.sent_of("PARAM_SET")}
+    assert sets == {"FENCE_TYPE": 7.0, "FENCE_ACTION": 1.0, "FENCE_ENABLE": 1.0}
+
+
+def test_enforce_sets_px4_gf_action_to_return_as_int32_bytes() -> None:
+    vehicle = FakeAutopilot(FakeClock(), "px4", params={"GF_ACTION": (2.0, INT32)})
+    link = FakeLink(vehicle)
+    outcome = put_fence(link, _fenced_mission(Firmware.PX4), Firmware.PX4, enforce=True)
+    assert outcome.warning is None
+    assert outcome.on_breach == "return to launch (Return mode)"
+    assert vehicle.params["GF_ACTION"] == (3.0, INT32)
+    [(_, sent)] = link.sent_of("PARAM_SET")
+    assert struct.pack("<f", sent.param_value) == b"\x03\x00\x00\x00"  # not 3.0
+    assert int(sent.param_type) == INT32
+
+
+def test_without_enforce_px4_says_what_its_gf_action_does() -> None:
+    vehicle = FakeAutopilot(FakeClock(), "px4", params={"GF_ACTION": (2.0, INT32)})
+    outcome = put_fence(FakeLink(vehicle), _fenced_mission(Firmware.PX4), Firmware.PX4)
+    assert outcome.warning is None and outcome.on_breach == "hold where it is (Hold mode)"
+    assert vehicle.params["GF_ACTION"] == (2.0, INT32)
+
+
+def test_a_fence_parameter_that_does_not_take_is_an_error_naming_it() -> None:
+    vehicle = _ardupilot(stuck=["FENCE_ACTION"])
+    with pytest.raises(CommandError, match="PARAM_SET FENCE_ACTION: set to 1, but the vehicle"):
+        put_fence(
+            FakeLink(vehicle), _fenced_mission(Firmware.ARDUPILOT), Firmware.ARDUPILOT, enforce=True
+        )
+
+
+def test_a_fence_parameter_that_never_answers_is_an_error_naming_it() -> None:
+    vehicle = FakeAutopilot(FakeClock(), "px4", params={})
+    with pytest.raises(CommandError, match="GF_ACTION: no PARAM_VALUE"):
+        put_fence(FakeLink(vehicle), _fenced_mission(Firmware.PX4), Firmware.PX4, enforce=True)
+
+
+def test_upload_fleet_passes_enforce_fence_on_and_a_refusal_keeps_the_mission_on_the_ground() -> (
+    None
+):
+    # The contract the CLI codes against: upload_fleet(..., enforce_fence=True) and
+    # FenceOutcome.on_breach.
+    vehicle = _ardupilot(stuck=["FENCE_ENABLE"])
+    link = FakeLink(vehicle)
+
+    class Links:
+        def link(self, target: object) -> FakeLink:
+            return link
+
+        def heard(self, target: object) -> list[int]:
+            return [1]
+
+    mission = _fenced_mission(Firmware.ARDUPILOT)
+    target = VehicleTarget(1, 1, LinkUrl.parse("udpin:127.0.0.1:14550"))
+    [outcome] = upload_fleet(
+        [target],
+        [mission],
+        Firmware.ARDUPILOT,
+        links=Links(),
+        enforce_fence=True,  # type: ignore[arg-type]
+    )
+    assert outcome.error is not None and "PARAM_SET FENCE_ENABLE" in outcome.error
+    assert outcome.transfer is None  # the mission itself never went up
+
+
+def _name(message: object) -> str:
+    raw = message.param_id  # type: ignore[attr-defined]
+    return (raw.decode() if isinstance(raw, bytes) else str(raw)).rstrip("\x00")

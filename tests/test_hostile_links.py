@@ -21,8 +21,9 @@ from typing import Any
 import pytest
 
 from ftpgcs.cli import main
-from ftpgcs.errors import Failure, MissionTransferError
-from ftpgcs.link.connection import Connection, LinkUrl
+from ftpgcs.errors import Failure, LinkError, MissionTransferError
+from ftpgcs.link.connection import REDIAL_S, Connection, LinkUrl
+from ftpgcs.link.fleet import FleetLinks, VehicleTarget
 from ftpgcs.link.mission_protocol import (
     DENIED_WAIT_S,
     TRANSFER_ATTEMPTS,
@@ -37,6 +38,7 @@ from ftpgcs.sim.relay import UdpRelay
 from ftpgcs.sim.vehicle import SimVehicle
 from tests.conftest import hovering_missions
 from tests.fakes import FakeClock, FakeLink, FakeVehicle
+from tests.peers import TcpVehicle
 
 DATA = Path(__file__).parent / "data"
 HOME = (-35.363262, 149.165237, 584.0)
@@ -388,3 +390,69 @@ def test_vehicle_rebooting_mid_upload_ends_verified_after_a_retry(
     assert result.attempts >= 2
     assert holds(connection, 1, items)
     assert vehicle.state().mission_count == len(items)
+
+
+# -- a TCP vehicle that goes away --------------------------------------------------------------
+
+PYMAVLINK_CHATTER = ("sleeping", "Attempting reconnect", "EOF on TCP", "Connection reset")
+
+
+def _until(condition: Callable[[], bool], timeout_s: float = 8.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.05)
+    return condition()
+
+
+def test_a_tcp_vehicle_that_goes_away_is_said_once_in_our_words_and_pymavlink_is_quiet(
+    capfd: pytest.CaptureFixture[str],
+) -> None:
+    lines: list[str] = []
+    with TcpVehicle(sysid=2) as vehicle:
+        target = VehicleTarget(2, 2, LinkUrl.parse(f"tcp:127.0.0.1:{vehicle.port}"))
+        with FleetLinks([target], on_link_change=lines.append) as links:
+            link = links.link(target)
+            assert link.recv(5.0) is not None  # its heartbeat
+            vehicle.go_away()
+            assert _until(lambda: bool(lines))
+            time.sleep(3 * REDIAL_S)  # redials refused meanwhile: none of them is said
+            assert lines == ["vehicle 2: link lost, reconnecting"]
+            vehicle.come_back()
+            assert _until(lambda: len(lines) == 2)
+            assert lines[1] == "vehicle 2: link back"
+            while link.recv(0.0) is not None:
+                pass
+            assert link.recv(5.0) is not None  # heard again over the new connection
+    terminal = "".join(capfd.readouterr())  # stdout and stderr
+    assert not [c for c in PYMAVLINK_CHATTER if c in terminal], terminal
+
+
+def test_without_a_hook_the_loss_is_one_warning_in_the_log(
+    capfd: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    with TcpVehicle(sysid=1) as vehicle:
+        url = f"tcp:127.0.0.1:{vehicle.port}"
+        with Connection(url) as connection:
+            assert _until(lambda: connection.heard_systems() == [1])
+            with caplog.at_level("DEBUG", logger="ftpgcs.link.connection"):
+                vehicle.go_away()
+                time.sleep(3 * REDIAL_S)
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert warnings == [f"{url}: link lost, reconnecting"]
+    assert any("reconnect failed" in r.getMessage() for r in caplog.records)  # the rest: debug
+    assert not [c for c in PYMAVLINK_CHATTER if c in "".join(capfd.readouterr())]
+
+
+def test_a_tcp_vehicle_not_there_yet_is_dialled_quietly_until_the_timeout(
+    capfd: pytest.CaptureFixture[str],
+) -> None:
+    with TcpVehicle() as vehicle:
+        port = vehicle.port
+        vehicle.go_away()
+        began = time.monotonic()
+        with pytest.raises(LinkError, match=f"tcp:127.0.0.1:{port}: cannot open"):
+            Connection(f"tcp:127.0.0.1:{port}", connect_timeout_s=2.5)
+    assert 1.5 <= time.monotonic() - began < 4.0  # dialled more than once
+    assert not [c for c in PYMAVLINK_CHATTER if c in "".join(capfd.readouterr())]

@@ -13,7 +13,7 @@ import pytest
 
 from ftpgcs.cli import build_parser, main
 from ftpgcs.errors import InputError
-from ftpgcs.link.connection import Connection
+from ftpgcs.link.connection import Connection, wait_for_vehicle
 from ftpgcs.link.mission_protocol import download
 from ftpgcs.link.signing import (
     SigningCounts,
@@ -21,7 +21,6 @@ from ftpgcs.link.signing import (
     load_signing_key,
     next_link_id,
     signing_hint,
-    wait_for_vehicle,
 )
 from ftpgcs.link.transport import encoder
 from ftpgcs.sim.fleet import run_sim

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ftpgcs.autopilots.ardupilot import ArduCopter
-from ftpgcs.autopilots.base import Autopilot, StartStep, StepKind
+from ftpgcs.autopilots.base import Autopilot, FenceStance, StartStep, StepKind
 from ftpgcs.autopilots.px4 import Px4
 from ftpgcs.items import Firmware
 
@@ -38,6 +38,7 @@ def mode_name(mav_autopilot: int, custom_mode: int) -> str:
 __all__ = [
     "ArduCopter",
     "Autopilot",
+    "FenceStance",
     "Firmware",
     "Px4",
     "StartStep",

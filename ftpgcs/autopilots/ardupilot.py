@@ -19,6 +19,7 @@ DO_CHANGE_SPEED types 2 and 3 set the climb and descent speeds.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from types import MappingProxyType
 from typing import ClassVar
 
@@ -30,6 +31,7 @@ from ftpgcs.autopilots.base import (
     MAV_CMD_NAV_TAKEOFF,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     Autopilot,
+    FenceStance,
     Params,
     StartStep,
     StepKind,
@@ -79,6 +81,20 @@ MODES = MappingProxyType(
 MODE_NUMBER = MappingProxyType({name: number for number, name in MODES.items()})
 
 _UINT16_MAX = 65535
+
+FENCE_TYPE_POLYGON = 4
+FENCE_ACTION_RTL_OR_LAND = 1
+# FENCE_ACTION values for Copter (AC_Fence.cpp), as what the vehicle does on a breach.
+FENCE_ACTIONS = MappingProxyType(
+    {
+        0: "nothing: it only reports the breach (FENCE_ACTION 0)",
+        1: "return to launch (land where it is if it cannot)",
+        2: "land where it is",
+        3: "retrace its path home (SmartRTL), else return to launch, else land",
+        4: "brake and hold where it is, else land",
+        5: "retrace its path home (SmartRTL), else land",
+    }
+)
 
 
 def _uint16(value: float) -> float:
@@ -140,9 +156,43 @@ class ArduCopter(Autopilot):
     land_modes: ClassVar[frozenset[str]] = frozenset({"LAND"})
     takeoff_modes: ClassVar[frozenset[str]] = frozenset({"THROW"})
     start_modes: ClassVar[frozenset[str]] = frozenset({"GUIDED"})
-    # 0 by default: an uploaded polygon or circle is kept but not enforced until it is 1.
     params_bytewise: ClassVar[bool] = False
+    # libraries/AC_Fence/AC_Fence.cpp. FENCE_ENABLE is 0 by default: an uploaded polygon or
+    # circle is kept but not enforced until it is 1. FENCE_TYPE is a bitmask (1 max altitude,
+    # 2 the circle FENCE_RADIUS around home, 4 the uploaded inclusion/exclusion polygons and
+    # circles, 8 min altitude): only bit 4 makes the uploaded fence count.
     fence_switch: ClassVar[str] = "FENCE_ENABLE"
+    fence_params: ClassVar[tuple[str, ...]] = ("FENCE_ENABLE", "FENCE_TYPE", "FENCE_ACTION")
+
+    def fence_settings(self, current: Mapping[str, float]) -> dict[str, float]:
+        # FENCE_ACTION 1, "RTL or Land": a copter that leaves the field comes back to the base
+        # station, where its pilot stands, at RTL_ALT, and lands where it is only when it
+        # cannot navigate home (no position): what a pilot expects, and ArduCopter's own
+        # default. "Always land" would put it down outside the field, possibly out of reach.
+        return {
+            "FENCE_TYPE": float(int(current["FENCE_TYPE"]) | FENCE_TYPE_POLYGON),
+            "FENCE_ACTION": float(FENCE_ACTION_RTL_OR_LAND),
+            "FENCE_ENABLE": 1.0,
+        }
+
+    def fence_stance(self, values: Mapping[str, float | None]) -> FenceStance:
+        enable, kinds, action = (values.get(name) for name in self.fence_params)
+        if enable is None:
+            return FenceStance("FENCE_ENABLE did not answer: it may not enforce the fence", None)
+        if enable == 0:
+            why = "FENCE_ENABLE is 0: it keeps the fence but will not enforce it"
+            return FenceStance(why, None)
+        if kinds is not None and not int(kinds) & FENCE_TYPE_POLYGON:
+            return FenceStance(
+                f"FENCE_TYPE is {int(kinds)}, without the polygon bit ({FENCE_TYPE_POLYGON}): "
+                "it keeps the fence but will not enforce it",
+                None,
+            )
+        if action is None:
+            return FenceStance(None, None)
+        return FenceStance(
+            None, FENCE_ACTIONS.get(int(action), f"FENCE_ACTION {int(action)} (unknown to us)")
+        )
 
     def stored(self, item: MissionItem) -> MissionItem:
         p1, p2, p3, p4 = item.params
@@ -173,11 +223,9 @@ class ArduCopter(Autopilot):
         return MODES.get(custom_mode, f"MODE {custom_mode}")
 
     def start_steps(self, takeoff_alt_m: float) -> tuple[StartStep, ...]:
-        def mode(name: str) -> StartStep:
+        def mode(name: str, kind: StepKind = StepKind.MODE) -> StartStep:
             flag = float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
-            return StartStep(
-                StepKind.MODE, MAV_CMD_DO_SET_MODE, (flag, float(MODE_NUMBER[name])), name
-            )
+            return StartStep(kind, MAV_CMD_DO_SET_MODE, (flag, float(MODE_NUMBER[name])), name)
 
         return (
             mode("GUIDED"),
@@ -185,5 +233,5 @@ class ArduCopter(Autopilot):
             StartStep(
                 StepKind.TAKEOFF, MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, takeoff_alt_m), "take-off"
             ),
-            mode("AUTO"),
+            mode("AUTO", StepKind.MISSION),
         )

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import ClassVar
@@ -33,6 +33,8 @@ class StepKind(StrEnum):
     MODE = "mode"  # COMMAND_LONG DO_SET_MODE
     ARM = "arm"  # retried while pre-arm checks refuse it
     TAKEOFF = "takeoff"  # a lost ACK is forgiven once telemetry shows the climb
+    MISSION = "mission"  # the command that starts the mission: a lost ACK is answered by a
+    # HEARTBEAT armed in a mission mode (or MISSION_CURRENT moving on while armed)
     COMMAND = "command"  # any other command
 
 
@@ -44,6 +46,16 @@ class StartStep:
     command: int
     params: tuple[float, ...] = ()
     label: str = ""
+
+
+@dataclass(frozen=True)
+class FenceStance:
+    """What a vehicle will make of an uploaded fence, read from its parameters."""
+
+    warning: str | None
+    """Why it will not enforce the fence (or may not), in words; None when it will."""
+    on_breach: str | None
+    """What it does when it leaves the fence, in words ("return to launch"); None: unknown."""
 
 
 MAV_CMD_DO_SET_MODE = 176
@@ -135,6 +147,9 @@ class Autopilot(ABC):
     to a float (ArduPilot): the two encodings the parameter protocol allows."""
     fence_switch: ClassVar[str]
     """The parameter that makes it enforce an uploaded fence (0: it keeps but ignores it)."""
+    fence_params: ClassVar[tuple[str, ...]]
+    """The parameters that decide whether and how it enforces a fence (``fence_switch``
+    first): read after every fence upload, and set by ``fence_settings``."""
     quiet_streams: ClassVar[tuple[tuple[int, float], ...]] = ()
     """(message id, interval in microseconds, -1: off) for the streams a ground station of
     ours has no use for, asked for once it is heard (MAV_CMD_SET_MESSAGE_INTERVAL)."""
@@ -214,6 +229,18 @@ class Autopilot(ABC):
     def waypoint_param2(self, acceptance_radius_m: float) -> float:
         """NAV_WAYPOINT param2 for a pass-by waypoint: the acceptance radius, where honoured."""
         return acceptance_radius_m if self.waypoint_acceptance_param2 else 0.0
+
+    # --- the fence ------------------------------------------------------------------------
+
+    @abstractmethod
+    def fence_settings(self, current: Mapping[str, float]) -> dict[str, float]:
+        """The values of ``fence_params`` that make it enforce an uploaded fence, given their
+        ``current`` values (all of them read), in the order to set them."""
+
+    @abstractmethod
+    def fence_stance(self, values: Mapping[str, float | None]) -> FenceStance:
+        """What it will make of an uploaded fence with these ``fence_params`` values (None:
+        the parameter did not answer)."""
 
     # --- flying ---------------------------------------------------------------------------
 

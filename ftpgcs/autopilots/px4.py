@@ -19,6 +19,7 @@ missions carry the ground speed only; it climbs and descends at MPC_Z_V_AUTO_UP 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from types import MappingProxyType
 from typing import ClassVar
 
@@ -28,6 +29,7 @@ from ftpgcs.autopilots.base import (
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_MISSION_START,
     Autopilot,
+    FenceStance,
     Params,
     StartStep,
     StepKind,
@@ -66,6 +68,18 @@ AUTO_SUB_MODES = MappingProxyType(
     }
 )
 POSCTL_SUB_MODES = MappingProxyType({1: "ORBIT", 2: "SLOW"})
+
+GF_ACTION_RETURN = 3
+# GF_ACTION values, as what the vehicle does on a breach (0 is "none": not enforced).
+GF_ACTIONS = MappingProxyType(
+    {
+        1: "nothing: it only warns (GF_ACTION 1)",
+        2: "hold where it is (Hold mode)",
+        3: "return to launch (Return mode)",
+        4: "terminate the flight: motors off, it falls",
+        5: "land where it is (Land mode)",
+    }
+)
 
 
 def _f32(value: float) -> float:
@@ -130,9 +144,28 @@ class Px4(Autopilot):
     return_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.RTL"})
     land_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.LAND", "AUTO.PRECLAND"})
     takeoff_modes: ClassVar[frozenset[str]] = frozenset({"AUTO.TAKEOFF"})
-    # What it does on a breach; 0 is "none" (it then only warns).
     params_bytewise: ClassVar[bool] = True
+    # GF_ACTION (INT32, src/modules/navigator/geofence_params.yaml) is both the switch and
+    # what it does on a breach: 0 none, 1 warning, 2 Hold (the default), 3 Return, 4
+    # terminate, 5 Land. It enforces an uploaded fence whenever it is not 0.
     fence_switch: ClassVar[str] = "GF_ACTION"
+    fence_params: ClassVar[tuple[str, ...]] = ("GF_ACTION",)
+
+    def fence_settings(self, current: Mapping[str, float]) -> dict[str, float]:
+        # Return, as on ArduCopter: back to the base station rather than holding outside the
+        # field (the default) until the battery runs out or someone takes over.
+        return {"GF_ACTION": float(GF_ACTION_RETURN)}
+
+    def fence_stance(self, values: Mapping[str, float | None]) -> FenceStance:
+        action = values.get("GF_ACTION")
+        if action is None:
+            return FenceStance("GF_ACTION did not answer: it may not enforce the fence", None)
+        if action == 0:
+            return FenceStance("GF_ACTION is 0: it keeps the fence but will not enforce it", None)
+        return FenceStance(
+            None, GF_ACTIONS.get(int(action), f"GF_ACTION {int(action)} (unknown to us)")
+        )
+
     # Its onboard link (the one SITL gives each instance) streams about 1,200 messages a
     # second at a speed-up of 5: parsing them starved a 2-core machine until SIH missed its
     # sensor deadlines and PX4 failed safe in flight. Ours reads none of these.
@@ -197,5 +230,5 @@ class Px4(Autopilot):
     def start_steps(self, takeoff_alt_m: float) -> tuple[StartStep, ...]:
         return (
             StartStep(StepKind.ARM, MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm"),
-            StartStep(StepKind.COMMAND, MAV_CMD_MISSION_START, (0.0, 0.0), "mission start"),
+            StartStep(StepKind.MISSION, MAV_CMD_MISSION_START, (0.0, 0.0), "mission start"),
         )

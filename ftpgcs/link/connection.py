@@ -14,9 +14,11 @@ is never written to the .tlog nor handed to anyone, in either direction.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import queue
 import re
+import socket
 import struct
 import threading
 import time
@@ -40,6 +42,9 @@ SCHEMES = ("udpin", "udpout", "udp", "tcp", "serial")
 _INBOX_SIZE = 10_000
 _MAVLINK2_MAGIC = 0xFD
 _IFLAG_SIGNED = 0x01
+REDIAL_S = 1.0
+"""Between two attempts to reach a TCP peer that is not (or no longer) listening."""
+log = logging.getLogger(__name__)
 _HOST_PORT = re.compile(r"^(?P<host>[A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):(?P<port>\d+)$")
 
 
@@ -94,6 +99,32 @@ class LinkUrl:
         return self.device
 
 
+def _open(url: LinkUrl, connect_timeout_s: float) -> Any:
+    """pymavlink's link for ``url``; a TCP peer is dialled again every REDIAL_S for up to
+    ``connect_timeout_s`` (it may still be starting), each failure logged, none printed."""
+    mavutil = _mavutil()
+    kwargs: dict[str, Any] = {
+        "source_system": GCS_SYSID,
+        "source_component": GCS_COMPID,
+        "dialect": "ardupilotmega",
+    }
+    if url.scheme == "serial":
+        kwargs["baud"] = url.baud
+    if url.scheme == "tcp":
+        # One attempt per call: pymavlink prints "<error> sleeping" to stdout between the
+        # attempts of its own loop (mavtcp.do_connect), and that loop is replaced here.
+        kwargs["retries"] = 1
+    deadline = time.monotonic() + connect_timeout_s
+    while True:
+        try:
+            return mavutil.mavlink_connection(url.device, **kwargs)
+        except Exception as error:  # pymavlink raises bare OSErrors and SerialExceptions
+            if url.scheme != "tcp" or time.monotonic() + REDIAL_S > deadline:
+                raise LinkError(f"{url}: cannot open: {error}") from None
+            log.debug("%s: cannot connect yet (%s); trying again", url, error)
+            time.sleep(REDIAL_S)
+
+
 def _mavutil() -> Any:
     # pymavlink picks MAVLink 1 or 2 from the environment when mavutil is first imported;
     # mission types and the fields we read need 2. Kept here, in the one adapter module.
@@ -127,6 +158,29 @@ class TlogWriter:
             self._file.close()
 
 
+@dataclass(frozen=True)
+class LinkChange:
+    """A link that went down (and is being redialled) or came back."""
+
+    url: LinkUrl
+    up: bool
+    """False: lost, reconnecting; True: back."""
+    reason: str = ""
+    """What the socket said, for the log."""
+
+    def describe(self, who: str | None = None) -> str:
+        """One line in our words, naming ``who`` (a vehicle) or else the URL.
+
+        >>> LinkChange(LinkUrl.parse("tcp:127.0.0.1:5770"), up=False).describe("vehicle 2")
+        'vehicle 2: link lost, reconnecting'
+        """
+        name = who if who is not None else str(self.url)
+        return f"{name}: link back" if self.up else f"{name}: link lost, reconnecting"
+
+
+LinkChangeHook = Callable[[LinkChange], None]
+
+
 class Connection:
     """One open MAVLink link, possibly carrying several vehicles told apart by system id."""
 
@@ -139,26 +193,25 @@ class Connection:
         connect_timeout_s: float = 10.0,
         signing: SigningKey | None = None,
         accept_unsigned: bool = False,
+        on_change: LinkChangeHook | None = None,
     ) -> None:
         """``signing``: sign everything sent with this key and ignore what is not signed with
-        it, unless ``accept_unsigned`` (set up a vehicle that has no key yet)."""
-        mavutil = _mavutil()
+        it, unless ``accept_unsigned`` (set up a vehicle that has no key yet).
+
+        ``on_change`` is told, once per change, when a TCP link is lost (and is being
+        redialled) and when it is back (on the reader thread); without it, each change is
+        one warning on this module's logger. pymavlink's own chatter about it never reaches
+        stdout: every failed redial goes to the log (debug).
+        """
         url = LinkUrl.parse(url) if isinstance(url, str) else url
         self.url = url
-        try:
-            kwargs: dict[str, Any] = {
-                "source_system": GCS_SYSID,
-                "source_component": GCS_COMPID,
-                "dialect": "ardupilotmega",
-                "autoreconnect": url.scheme == "tcp",
-            }
-            if url.scheme == "serial":
-                kwargs["baud"] = url.baud
-            if url.scheme == "tcp":
-                kwargs["retries"] = max(1, int(connect_timeout_s))
-            self._conn = mavutil.mavlink_connection(url.device, **kwargs)
-        except Exception as error:  # pymavlink raises bare OSErrors and SerialExceptions
-            raise LinkError(f"{url}: cannot open: {error}") from None
+        self._on_change = on_change
+        self._conn = _open(url, connect_timeout_s)
+        self._up = True
+        self._redial_lock = threading.Lock()
+        self._next_dial_s = 0.0
+        if url.scheme == "tcp":
+            self._own_tcp_reconnects()
         self._send_lock = threading.Lock()
         self.signing = signing
         self._accept_unsigned = accept_unsigned
@@ -179,6 +232,63 @@ class Connection:
             target=self._heartbeat, args=(heartbeat_hz,), name="gcs-heartbeat", daemon=True
         )
         self._beat.start()
+
+    # -- a TCP peer that goes away ---------------------------------------------------------
+
+    def _own_tcp_reconnects(self) -> None:
+        # pymavlink's TCP link prints to stdout when its peer goes away ("EOF on TCP socket",
+        # "Attempting reconnect", "[Errno 111] Connection refused sleeping", every second
+        # for as long as it is gone: mavutil.mavtcp.handle_eof, reconnect, do_connect), in
+        # the middle of whatever the terminal shows, and redials from whichever thread
+        # happens to read or write. Its three hooks are replaced on this one link: the
+        # loss is said once (``on_change``), the redials are logged, and only the reader
+        # thread redials, once per REDIAL_S.
+        self._conn.handle_eof = self._tcp_lost
+        self._conn.handle_disconnect = self._tcp_lost
+        self._conn.reconnect = self._tcp_redial
+
+    def _tcp_lost(self) -> None:
+        with self._redial_lock:
+            port, self._conn.port, self._conn.fd = self._conn.port, None, None
+        if port is not None:
+            with contextlib.suppress(OSError):
+                port.close()
+        self._changed(False, "the peer closed the connection")
+
+    def _tcp_redial(self) -> None:
+        if threading.current_thread() is not getattr(self, "_reader", None):
+            return  # a sender: its message is dropped, as on any link that is down
+        wait_s = self._next_dial_s - time.monotonic()
+        if wait_s > 0 and self._stop.wait(wait_s):
+            return
+        self._next_dial_s = time.monotonic() + REDIAL_S
+        address = (self.url.host.strip("[]"), self.url.port)
+        try:
+            peer = socket.create_connection(address, timeout=REDIAL_S)
+        except OSError as error:
+            log.debug("%s: reconnect failed: %s", self.url, error)
+            self._changed(False, str(error))
+            raise
+        peer.setblocking(False)
+        peer.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        with self._redial_lock:
+            self._conn.port, self._conn.fd = peer, peer.fileno()
+        self._changed(True, "reconnected")
+
+    def _changed(self, up: bool, reason: str) -> None:
+        with self._redial_lock:  # a sender and the reader can both see the loss
+            if up == self._up:
+                return
+            self._up = up
+        change = LinkChange(self.url, up, reason)
+        log.debug("%s: %s (%s)", self.url, "up" if up else "down", reason)
+        if self._on_change is None:
+            log.warning("%s", change.describe())
+            return
+        try:
+            self._on_change(change)
+        except Exception:  # a hook that fails must not take the link down
+            log.exception("%s: link change hook failed", self.url)
 
     # -- signing ----------------------------------------------------------------------------
 
@@ -387,3 +497,24 @@ class VehicleLink:
             return self._inbox.get(timeout=max(timeout_s, 0.0))
         except queue.Empty:
             return None
+
+
+def wait_for_vehicle(connection: Connection, sysid: int | None, timeout_s: float) -> int:
+    """The system id to talk to: ``sysid`` once heard, or the one autopilot heard on the link."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        heard = connection.heard_systems()
+        if sysid is not None and sysid in heard:
+            return sysid
+        if sysid is None and heard:
+            time.sleep(min(1.0, max(deadline - time.monotonic(), 0.0)))  # others may answer
+            heard = connection.heard_systems()
+            if len(heard) > 1:
+                listed = ", ".join(str(s) for s in heard)
+                raise InputError(
+                    f"{connection.url}: several vehicles heard (sysid {listed}): give --sysid"
+                )
+            return heard[0]
+        time.sleep(0.05)
+    what = f"sysid {sysid}" if sysid is not None else "any autopilot"
+    raise LinkError(f"{connection.url}: no HEARTBEAT from {what} within {timeout_s:g} s")

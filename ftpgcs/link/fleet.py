@@ -8,21 +8,30 @@ hides another's result.
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ftpgcs.autopilots import autopilot
-from ftpgcs.errors import FtpgcsError, InputError, LinkError, MissionTransferError
+from ftpgcs.errors import (
+    CommandError,
+    Failure,
+    FtpgcsError,
+    InputError,
+    LinkError,
+    MissionTransferError,
+)
 from ftpgcs.items import MissionType
-from ftpgcs.link.commands import quiet_streams, read_param, start_mission
-from ftpgcs.link.connection import Connection, LinkUrl, VehicleLink
+from ftpgcs.link.commands import ParamValue, fetch_param, quiet_streams, set_param, start_mission
+from ftpgcs.link.connection import Connection, LinkChange, LinkUrl, VehicleLink
 from ftpgcs.link.mission_protocol import UNSUPPORTED, TransferResult, put_mission
-from ftpgcs.link.signing import SigningKey
+from ftpgcs.link.signing import SigningCounts, SigningKey, ignored_line, signing_hint
 from ftpgcs.link.transport import Clock, Link, MonotonicClock
 from ftpgcs.mission import Firmware, Mission
 
 HEARTBEAT_WAIT_S = 10.0
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -84,11 +93,19 @@ class FenceOutcome:
     """The fence's upload, verified by download; None when the vehicle keeps no fence."""
     warning: str | None = None
     """Why the fence will not be enforced (or may not be), in words; None when it will."""
+    on_breach: str | None = None
+    """What the vehicle will do on a breach, in words, as its parameters read back say
+    ("return to launch ..."); None when it will not enforce the fence or did not say."""
 
 
-def put_fence(link: Link, mission: Mission, firmware: Firmware) -> FenceOutcome:
+def put_fence(
+    link: Link, mission: Mission, firmware: Firmware, *, enforce: bool = False
+) -> FenceOutcome:
     """Upload the mission's fence as MAV_MISSION_TYPE_FENCE, verified by download, and read
-    the parameter that says whether the autopilot enforces it.
+    the parameters that say whether and how the autopilot enforces it.
+
+    With ``enforce``, first set those parameters so that it does (``Autopilot.fence_settings``),
+    each read back: one that does not take is a CommandError naming it.
 
     A vehicle that answers UNSUPPORTED (an autopilot built without a fence, or our
     MAVSDK-based simulator) keeps none: reported, not a failure, since the missions were
@@ -105,32 +122,73 @@ def put_fence(link: Link, mission: Mission, firmware: Firmware) -> FenceOutcome:
             error.sysid, f"fence {error.step}", error.reason, ack=error.ack, kind=error.kind
         ) from None
     pilot = autopilot(firmware)
-    switch = pilot.fence_switch
-    value = read_param(link, switch, pilot.params_bytewise)
-    if value is None:
-        return FenceOutcome(transfer, f"{switch} did not answer: it may not enforce the fence")
-    if value == 0:
-        return FenceOutcome(transfer, f"{switch} is 0: it keeps the fence but will not enforce it")
-    return FenceOutcome(transfer)
+    found = {name: fetch_param(link, name, pilot.params_bytewise) for name in pilot.fence_params}
+    if enforce:
+        known: dict[str, ParamValue] = {}
+        for name, param in found.items():
+            if param is None:
+                raise CommandError(
+                    link.sysid,
+                    f"PARAM_REQUEST_READ {name}",
+                    "no PARAM_VALUE: cannot set it to enforce the fence",
+                    Failure.NO_ANSWER,
+                )
+            known[name] = param
+        wanted = pilot.fence_settings({name: p.value for name, p in known.items()})
+        for name, value in wanted.items():
+            found[name] = set_param(link, known[name], value, pilot.params_bytewise)
+    stance = pilot.fence_stance({n: None if p is None else p.value for n, p in found.items()})
+    return FenceOutcome(transfer, stance.warning, stance.on_breach)
 
 
 class FleetLinks:
     """Open connections (one per distinct URL) and each vehicle's link over them."""
 
     def __init__(
-        self, targets: Sequence[VehicleTarget], *, signing: SigningKey | None = None
+        self,
+        targets: Sequence[VehicleTarget],
+        *,
+        signing: SigningKey | None = None,
+        on_link_change: Callable[[str], None] | None = None,
     ) -> None:
-        """``signing``: every link signs with this key and ignores what is not signed with it."""
+        """``signing``: every link signs with this key and ignores what is not signed with it.
+
+        ``on_link_change(line)`` is told, once per change, that a link was lost (and is being
+        redialled) or is back, in words naming its vehicles ("vehicle 2: link lost,
+        reconnecting"); it is called on that link's reader thread. Without it, each line is
+        a warning on the ``ftpgcs.link.fleet`` logger.
+        """
         self.targets = list(targets)
         self.signing = signing
+        self._on_link_change = on_link_change
         self._connections: dict[LinkUrl, Connection] = {}
         try:
             for target in self.targets:
                 if target.url not in self._connections:
-                    self._connections[target.url] = Connection(target.url, signing=signing)
+                    self._connections[target.url] = Connection(
+                        target.url, signing=signing, on_change=self._link_changed
+                    )
         except BaseException:
             self.close()
             raise
+
+    def _link_changed(self, change: LinkChange) -> None:
+        vehicles = [t.vehicle for t in self.targets if t.url == change.url]
+        if len(vehicles) == 1:
+            who = f"vehicle {vehicles[0]}"
+        else:
+            who = f"vehicles {', '.join(str(v) for v in vehicles)} ({change.url})"
+        line = change.describe(who)
+        if self._on_link_change is None:
+            log.warning("%s", line)
+        else:
+            self._on_link_change(line)
+
+    def tell_link_changes(self, tell: Callable[[str], None] | None) -> None:
+        """From now on, each link change is ``tell(line)`` (None: a warning logged, as
+        without ``on_link_change``). The monitor takes them over while it watches, so that
+        the line appears in its live view instead of under it."""
+        self._on_link_change = tell
 
     def link(self, target: VehicleTarget) -> VehicleLink:
         return self._connections[target.url].vehicle(target.sysid)
@@ -181,8 +239,13 @@ def upload_fleet(
     takeoff_alt_m: float = 0.0,
     progress: Callable[[int, int, int], None] | None = None,
     heartbeat_wait_s: float = HEARTBEAT_WAIT_S,
+    enforce_fence: bool = False,
 ) -> list[VehicleOutcome]:
     """Upload (and verify) every mission concurrently; with ``start``, arm and start each.
+
+    With ``enforce_fence``, a vehicle whose mission has a fence is also set to enforce it
+    (``put_fence``); a setting that does not take fails that vehicle before its mission goes
+    up, so that it never flies a fence it would not enforce.
 
     The pymavlink protocol client runs over ``links``; ``uploader`` replaces it (the MAVSDK
     backend plugs in here). Starting needs ``links``. ``progress(vehicle, done, total)`` is
@@ -220,7 +283,7 @@ def upload_fleet(
                 if mission.fence:
                     # The fence first: a mission is never on board without the fence it
                     # was checked against.
-                    fence = put_fence(link, mission, firmware)
+                    fence = put_fence(link, mission, firmware, enforce=enforce_fence)
 
                 def report(done: int, total: int) -> None:
                     if progress is not None:
@@ -261,3 +324,29 @@ def upload_fleet(
     for thread in threads:
         thread.join()
     return [outcomes[k] for k in sorted(outcomes)]
+
+
+def explain_outcomes(
+    outcomes: list[VehicleOutcome], links: FleetLinks
+) -> tuple[list[VehicleOutcome], list[tuple[bool, str]]]:
+    """The outcomes, each failure with its signing hint added when its link's counts show one,
+    and per signed link the line saying what it ignored: (worth a warning, line)."""
+    keyed = links.signing is not None
+    by_vehicle = {t.vehicle: t for t in links.targets}
+    explained = []
+    for outcome in outcomes:
+        target = by_vehicle.get(outcome.vehicle)
+        hint = None
+        if not outcome.ok and target is not None:
+            counts = links.link(target).connection.signing_counts()
+            hint = signing_hint(counts.get(target.sysid, SigningCounts()), keyed)
+        explained.append(
+            outcome if hint is None else replace(outcome, error=f"{outcome.error}; {hint}")
+        )
+    lines = []
+    if keyed:
+        for connection in links.connections():
+            counts = connection.signing_counts()
+            ignored = any(c.ignored for c in counts.values())
+            lines.append((ignored, ignored_line(connection.url, counts)))
+    return explained, lines

@@ -4,6 +4,10 @@ A key file holds the 32-byte secret as 64 hex characters and must be readable by
 only. The secret is kept in a ``SigningKey`` whose repr hides it, and it is never written
 anywhere but into a SETUP_SIGNING message (which ``Connection`` keeps out of its .tlog).
 
+It knows nothing of connections or fleets: ``Connection`` takes a key and counts what it ignored
+(``SigningCounts``), and installing a key works on any link that has the few methods of
+``KeyedConnection``. Explaining a fleet's failures with these counts lives in ``fleet.py``.
+
 Signing state per MAVLink spec: every link has its own link id, and timestamps are 10 µs
 units since 2015-01-01 00:00 UTC, strictly increasing per (link id, sysid, compid) stream.
 """
@@ -16,17 +20,13 @@ import stat
 import string
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
-from ftpgcs.errors import CommandError, Failure, InputError, LinkError
-from ftpgcs.link.transport import AUTOPILOT_COMPID, GCS_SYSID, Message, encoder
-
-if TYPE_CHECKING:
-    from ftpgcs.link.connection import Connection, VehicleLink
-    from ftpgcs.link.fleet import FleetLinks, VehicleOutcome
+from ftpgcs.errors import CommandError, Failure, InputError
+from ftpgcs.link.transport import AUTOPILOT_COMPID, GCS_SYSID, Link, Message, encoder
 
 KEY_BYTES = 32
 _EPOCH_2015_S = 1_420_070_400
@@ -209,34 +209,6 @@ def signing_hint(counts: SigningCounts, keyed: bool) -> str | None:
     return None
 
 
-def explain_outcomes(
-    outcomes: list[VehicleOutcome], links: FleetLinks
-) -> tuple[list[VehicleOutcome], list[tuple[bool, str]]]:
-    """The outcomes, each failure with its signing hint added when its link's counts show one,
-    and per signed link the line saying what it ignored: (worth a warning, line)."""
-    from dataclasses import replace
-
-    keyed = links.signing is not None
-    by_vehicle = {t.vehicle: t for t in links.targets}
-    explained = []
-    for outcome in outcomes:
-        target = by_vehicle.get(outcome.vehicle)
-        hint = None
-        if not outcome.ok and target is not None:
-            counts = links.link(target).connection.signing_counts()
-            hint = signing_hint(counts.get(target.sysid, SigningCounts()), keyed)
-        explained.append(
-            outcome if hint is None else replace(outcome, error=f"{outcome.error}; {hint}")
-        )
-    lines = []
-    if keyed:
-        for connection in links.connections():
-            counts = connection.signing_counts()
-            ignored = any(c.ignored for c in counts.values())
-            lines.append((ignored, ignored_line(connection.url, counts)))
-    return explained, lines
-
-
 # --- installing a key on a vehicle ------------------------------------------------------------
 
 CONFIRM_REPLY_S = 1.5
@@ -254,12 +226,29 @@ class SetupResult:
     """Whether this link now ignores unsigned requests (None: not probed)."""
 
 
+class KeyedConnection(Protocol):
+    """What installing a key needs of a link (``Connection`` is one): it signs with the key,
+    can send one message unsigned, and can stop taking unsigned messages."""
+
+    def vehicle(self, sysid: int) -> Link: ...
+
+    def send(self, message: Message) -> None: ...
+
+    def send_unsigned(self, message: Message) -> None: ...
+
+    def accept_unsigned(self, accept: bool) -> None: ...
+
+    def signing_timestamp(self) -> int: ...
+
+    def signing_counts(self) -> Mapping[int, SigningCounts]: ...
+
+
 def _request_list(sysid: int) -> Message:
     return encoder.mission_request_list_encode(sysid, AUTOPILOT_COMPID, 0)
 
 
 def _answered(
-    link: VehicleLink, request: Message, send: Callable[[Message], None], timeout_s: float
+    link: Link, request: Message, send: Callable[[Message], None], timeout_s: float
 ) -> bool:
     """Send ``request`` (with ``send``) until a MISSION_COUNT for us comes, or time is up."""
     deadline = time.monotonic() + timeout_s
@@ -280,34 +269,13 @@ def _answered(
     return False
 
 
-def _drain(link: VehicleLink) -> None:
+def _drain(link: Link) -> None:
     while link.recv(0.0) is not None:
         pass
 
 
-def wait_for_vehicle(connection: Connection, sysid: int | None, timeout_s: float) -> int:
-    """The system id to set up: ``sysid`` once heard, or the one autopilot heard on the link."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        heard = connection.heard_systems()
-        if sysid is not None and sysid in heard:
-            return sysid
-        if sysid is None and heard:
-            time.sleep(min(1.0, max(deadline - time.monotonic(), 0.0)))  # others may answer
-            heard = connection.heard_systems()
-            if len(heard) > 1:
-                listed = ", ".join(str(s) for s in heard)
-                raise InputError(
-                    f"{connection.url}: several vehicles heard (sysid {listed}): give --sysid"
-                )
-            return heard[0]
-        time.sleep(0.05)
-    what = f"sysid {sysid}" if sysid is not None else "any autopilot"
-    raise LinkError(f"{connection.url}: no HEARTBEAT from {what} within {timeout_s:g} s")
-
-
 def install_key(
-    connection: Connection, sysid: int, key: SigningKey, *, probe_unsigned: bool = True
+    connection: KeyedConnection, sysid: int, key: SigningKey, *, probe_unsigned: bool = True
 ) -> SetupResult:
     """Send SETUP_SIGNING to ``sysid`` and confirm that the vehicle uses the key.
 
