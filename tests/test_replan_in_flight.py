@@ -21,7 +21,8 @@ from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
 from ftpgcs.mission import Firmware
 from ftpgcs.planning.plan import LegKind
 from ftpgcs.sim.fleet import SimFleet
-from ftpgcs.telemetry.listener import Monitor, load_plan
+from ftpgcs.telemetry import session
+from ftpgcs.telemetry.plan_dir import load_plan
 from ftpgcs.telemetry.replanning import InFlightReplanner
 from ftpgcs.telemetry.state import Phase, Position, VehicleSnapshot, fleet_data
 
@@ -72,12 +73,14 @@ def _fly(
     out = io.StringIO()
     done = threading.Event()
     with fleet, FleetLinks(targets) as links:
-        monitor = Monitor(plan, targets, tmp_path / "log", plan_dir=plan_dir, out=out)
-        monitor.attach(links)
         # Lost after 15 simulated seconds of silence: the default, on the simulation's clock.
-        monitor.replanner = InFlightReplanner(
+        replanner = InFlightReplanner(
             plan, links, targets, lost_after_s=15.0 / SPEEDUP, clock_scale=SPEEDUP
         )
+        monitor = session.watch(
+            plan, targets, tmp_path / "log", plan_dir=plan_dir, out=out, replanner=replanner
+        )
+        monitor.attach(links)
         outcomes = upload_fleet(
             targets, missions, firmware, links=links, start=True, takeoff_alt_m=60.0
         )

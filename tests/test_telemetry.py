@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import io
 import itertools
 import json
@@ -24,17 +23,12 @@ from ftpgcs.link.fleet import VehicleTarget
 from ftpgcs.link.transport import Message, encoder, mavlink
 from ftpgcs.mission import Firmware, MavCmd, MavFrame, Mission, MissionItem, deg_e7
 from ftpgcs.planning.radio import leg_data
-from ftpgcs.telemetry.listener import CSV_COLUMNS, GIVE_UP_SILENT_S, Monitor, load_plan
-from ftpgcs.telemetry.report import run_report
-from ftpgcs.telemetry.state import (
-    ALT_TOLERANCE_M,
-    DataTally,
-    Phase,
-    PlannedFleet,
-    PlannedVehicle,
-    VehicleState,
-    mode_name,
-)
+from ftpgcs.telemetry.logs import CSV_COLUMNS
+from ftpgcs.telemetry.monitor import GIVE_UP_SILENT_S, Monitor
+from ftpgcs.telemetry.plan_dir import load_plan
+from ftpgcs.telemetry.planned import ALT_TOLERANCE_M, DataTally, PlannedFleet, PlannedVehicle
+from ftpgcs.telemetry.session import watch
+from ftpgcs.telemetry.state import Phase, VehicleState, mode_name
 from ftpgcs.telemetry.view import STATUS_SHOWN_S, LiveView, render, status_line
 
 DATA = Path(__file__).parent / "data"
@@ -555,7 +549,7 @@ def test_monitor_ends_when_all_that_fly_have_landed(tmp_path: Path) -> None:
     plan = load_plan(plan_dir)
     empty = [v.vehicle for v in plan.vehicles if v.empty]
     assert empty, "the planner gave every vehicle a sensor; the test needs an idle one"
-    monitor = Monitor(plan, _targets(plan), tmp_path / "log", plan_dir=plan_dir, clock=FakeClock())
+    monitor = watch(plan, _targets(plan), tmp_path / "log", plan_dir=plan_dir, clock=FakeClock())
     assert not monitor.poll()
     for v in plan.vehicles:
         if v.empty:
@@ -592,11 +586,21 @@ def _merged(*streams: list[tuple[float, Message]]) -> list[tuple[float, Message]
 
 
 def _fly_monitor(
-    plan: PlannedFleet, plan_dir: Path, log_dir: Path, stream: list[tuple[float, Message]]
+    plan: PlannedFleet,
+    plan_dir: Path,
+    log_dir: Path,
+    stream: list[tuple[float, Message]],
+    out: io.StringIO | None = None,
 ) -> Monitor:
     clock = FakeClock()
-    monitor = Monitor(
-        plan, _targets(plan), log_dir, plan_dir=plan_dir, clock=clock, wall_clock=lambda: 1.7e9
+    monitor = watch(
+        plan,
+        _targets(plan),
+        log_dir,
+        plan_dir=plan_dir,
+        clock=clock,
+        wall_clock=lambda: 1.7e9,
+        out=out,
     )
     for t, message in stream:
         clock.t = t
@@ -607,7 +611,7 @@ def _fly_monitor(
 def test_monitor_routes_by_sysid_and_autopilot_component(
     ardu: PlannedFleet, tmp_path: Path
 ) -> None:
-    monitor = Monitor(ardu, _targets(ardu), tmp_path / "log", clock=FakeClock())
+    monitor = watch(ardu, _targets(ardu), tmp_path / "log", clock=FakeClock())
     monitor.handle(heard(heartbeat(ARDU, 4, armed=True), 2))
     monitor.handle(heard(heartbeat(ARDU, 6, armed=True), 2, compid=191))  # not the autopilot
     monitor.handle(heard(heartbeat(ARDU, 9, armed=True), 7))  # not in the fleet
@@ -624,7 +628,7 @@ def test_monitor_tells_vehicles_apart_by_link_when_sysids_repeat(
 ) -> None:
     a, b = LinkUrl.parse("tcp:127.0.0.1:5760"), LinkUrl.parse("tcp:127.0.0.1:5770")
     targets = [VehicleTarget(1, 1, a), VehicleTarget(2, 1, b)]
-    monitor = Monitor(ardu, targets, tmp_path / "log", clock=FakeClock())
+    monitor = watch(ardu, targets, tmp_path / "log", clock=FakeClock())
     monitor.handle(heard(heartbeat(ARDU, 4, armed=True), 1), a)
     monitor.handle(heard(heartbeat(ARDU, 6, armed=True), 1), b)
     assert (monitor.states[1].mode, monitor.states[2].mode) == ("GUIDED", "RTL")
@@ -632,7 +636,7 @@ def test_monitor_tells_vehicles_apart_by_link_when_sysids_repeat(
 
 
 def test_monitor_never_raises_on_the_reader_thread(ardu: PlannedFleet, tmp_path: Path) -> None:
-    monitor = Monitor(ardu, _targets(ardu), tmp_path / "log", clock=FakeClock())
+    monitor = watch(ardu, _targets(ardu), tmp_path / "log", clock=FakeClock())
 
     class Broken:
         def get_type(self) -> str:
@@ -651,7 +655,7 @@ def test_monitor_writes_jsonl_csv_and_a_tlog_pymavlink_reads(
     log_dir = tmp_path / "log"
     monitor = _fly_monitor(ardu, ardu_dir, log_dir, [*stream, (stream[-1][0], stranger)])
     # Flushed while running: the files hold what was heard before anything is closed.
-    monitor.flush()
+    monitor.poll()
     assert len((log_dir / "vehicle-1.csv").read_text().splitlines()) > 100
     summary = monitor.finish()
     assert summary.all_landed and summary.exit_code == 0 and not summary.missing
@@ -700,7 +704,7 @@ def _looping(
         while pending and pending[0][0] <= clock.t:
             monitors[0].handle(pending.pop(0)[1], URL)
 
-    monitor = Monitor(plan, _targets(plan), log_dir, clock=clock, sleep=sleep, out=out)
+    monitor = watch(plan, _targets(plan), log_dir, clock=clock, sleep=sleep, out=out)
     monitors.append(monitor)
     return monitor, clock, out
 
@@ -740,8 +744,7 @@ def test_ctrl_c_closes_the_files_and_marks_the_summary(
 ) -> None:
     out = io.StringIO()
     stream = flight(ardu, 1)[:200]
-    monitor = _fly_monitor(ardu, ardu_dir, tmp_path / "log", stream)
-    monitor.out = out
+    monitor = _fly_monitor(ardu, ardu_dir, tmp_path / "log", stream, out)
 
     def interrupt(seconds: float) -> None:
         raise KeyboardInterrupt
@@ -758,11 +761,11 @@ def test_ctrl_c_closes_the_files_and_marks_the_summary(
 
 
 def test_a_log_dir_is_never_overwritten(ardu: PlannedFleet, tmp_path: Path) -> None:
-    Monitor(ardu, _targets(ardu), tmp_path / "log", clock=FakeClock()).close()
+    watch(ardu, _targets(ardu), tmp_path / "log", clock=FakeClock()).close()
     from ftpgcs.errors import InputError
 
     with pytest.raises(InputError, match="already holds a flight log"):
-        Monitor(ardu, _targets(ardu), tmp_path / "log", clock=FakeClock())
+        watch(ardu, _targets(ardu), tmp_path / "log", clock=FakeClock())
 
 
 # --- The view ------------------------------------------------------------------------------------
@@ -995,7 +998,7 @@ def test_demo_prints_the_closing_summary_once_against_the_expected_time(
 
 
 def _report(log_dir: Path, capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    code = run_report(argparse.Namespace(logdir=str(log_dir)))
+    code = cli_main(["report", str(log_dir)])
     captured = capsys.readouterr()
     return code, captured.out, captured.err
 
@@ -1121,7 +1124,7 @@ def test_monitor_over_a_loopback_link_asks_for_telemetry_and_logs_it(
     )
     try:
         with FleetLinks(targets) as links:
-            monitor = Monitor(ardu, targets, tmp_path / "log", plan_dir=ardu_dir)
+            monitor = watch(ardu, targets, tmp_path / "log", plan_dir=ardu_dir)
             monitor.attach(links)
             requested: set[int] = set()
             deadline = time.monotonic() + 10.0

@@ -30,8 +30,13 @@ from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
 from ftpgcs.link.transport import Message, mavlink
 from ftpgcs.mission import Firmware
 from ftpgcs.sim.fleet import SimFleet, free_udp_port
-from ftpgcs.telemetry.listener import CSV_COLUMNS, FLUSH_EVERY_S, Monitor, clock_text, load_plan
-from ftpgcs.telemetry.state import PlannedFleet, VehicleState
+from ftpgcs.telemetry.events import clock_text
+from ftpgcs.telemetry.logs import CSV_COLUMNS, FLUSH_EVERY_S
+from ftpgcs.telemetry.monitor import Monitor
+from ftpgcs.telemetry.plan_dir import load_plan
+from ftpgcs.telemetry.planned import PlannedFleet
+from ftpgcs.telemetry.session import watch
+from ftpgcs.telemetry.state import VehicleState
 from ftpgcs.telemetry.view import render
 from tests.test_telemetry import URL, FakeClock, _merged, _targets, flight
 
@@ -283,7 +288,7 @@ def _looping(
         while pending and pending[0][0] <= clock.t:
             monitors[0].handle(pending.pop(0)[1], URL)
 
-    monitor = Monitor(
+    monitor = watch(
         plan,
         _targets(plan),
         log_dir,
@@ -416,7 +421,7 @@ def test_on_simulated_copters_one_comes_back_and_one_never_does_which_ends_with_
     with fleet, FleetLinks(targets) as links:
         # Lost after 10 simulated seconds of silence, given up on after 40 once the other
         # has landed: the real thresholds (5 s, 60 s) at a time scale the test can wait for.
-        monitor = Monitor(
+        monitor = watch(
             plan,
             targets,
             tmp_path / "log",

@@ -25,6 +25,9 @@ A vehicle heard again after it was declared out for silence is told to return to
 (it is not given its old mission back: others have its sensors now); one out for a landing
 or return of its own is left to it. Everything is said on screen and kept in ``replans``
 (ReplanEvent), which the summary, ``summary.json`` and the flight report carry.
+
+It is a subscriber of the monitor (``attach``): it acts on each ``Tick``, publishes what it
+says (``Notice``) and each ``ReplanEvent``, and asks of the fleet only ``FleetHandle``.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import FtpgcsError
@@ -44,102 +47,22 @@ from ftpgcs.link.transport import AUTOPILOT_COMPID, encoder, mavlink
 from ftpgcs.planning.evaluate import collected_mask
 from ftpgcs.planning.plan import Leg, sensor_order
 from ftpgcs.planning.replan import Flying
-from ftpgcs.telemetry.state import (
-    LOST_AFTER_S,
-    PlannedFleet,
-    PlannedVehicle,
-    Position,
-    VehicleSnapshot,
-    data_kept,
-    fleet_collected,
-)
-
-if TYPE_CHECKING:
-    from ftpgcs.telemetry.listener import Monitor
-
-Xy = tuple[float, float]
+from ftpgcs.telemetry.events import Event, Notice, Publisher, ReplanEvent, Tick, Xy
+from ftpgcs.telemetry.planned import PlannedFleet, PlannedVehicle, data_kept, fleet_collected
+from ftpgcs.telemetry.state import LOST_AFTER_S, Position, VehicleSnapshot
 
 
-@dataclass(frozen=True)
-class ReplanEvent:
-    """One re-plan, as said on screen and kept in summary.json (the report draws it)."""
+class FleetHandle(Protocol):
+    """What the re-planner needs of the watcher: its clock, the fleet's snapshots, and two
+    things it may tell it (who is out, a vehicle's new mission)."""
 
-    at_s: float
-    """Monitor seconds."""
-    at_wall_s: float
-    lost: tuple[int, ...]
-    reasons: tuple[str, ...]
-    lost_at_m: tuple[Xy | None, ...]
-    """Where each lost vehicle was last heard (east, north of the base; None: never)."""
-    seconds: float
-    """From the decision to the last verified upload."""
-    moved: tuple[tuple[int, tuple[str, ...]], ...] = ()
-    """(vehicle, sensor ids it took over)."""
-    routes: tuple[tuple[int, tuple[str, ...]], ...] = ()
-    """(vehicle, every sensor its new mission collects, in order)."""
-    expected_s: tuple[tuple[int, float], ...] = ()
-    """(vehicle, its new mission's expected time from now, as the firmware flies it)."""
-    expected_flight_s: tuple[tuple[int, float], ...] = ()
-    """(vehicle, its whole flight's expected time from the take-off, with the new mission)."""
-    paper_flight_s: tuple[tuple[int, float], ...] = ()
-    """(vehicle, the same in the paper's model: constant speeds)."""
-    tracks_m: tuple[tuple[int, tuple[Xy, ...]], ...] = ()
-    """(vehicle, its new mission's track from where it was: east, north of the base)."""
-    unreachable: tuple[tuple[str, str], ...] = ()
-    """(sensor id, why) for the sensors that stay uncollected."""
-    failed: tuple[str, ...] = ()
-    """Vehicles whose new mission could not be put on board, and why."""
+    def now(self) -> float: ...
 
-    def lines(self) -> list[str]:
-        head = ", ".join(
-            f"vehicle {v} ({why})" for v, why in zip(self.lost, self.reasons, strict=True)
-        )
-        out = [f"re-plan: {head} out of the mission"]
-        for vehicle, ids in self.moved:
-            if ids:
-                out.append(f"  vehicle {vehicle} takes over {', '.join(ids)}")
-        for vehicle, ids in self.routes:
-            out.append(f"  vehicle {vehicle} now collects {', '.join(ids) or 'nothing'}")
-        times = ", ".join(f"vehicle {v} in {t:.0f} s" for v, t in self.expected_s)
-        if times:
-            out.append(f"  expected landings: {times} (verified on board in {self.seconds:.1f} s)")
-        if self.unreachable and not self.routes:
-            names = ", ".join(i for i, _ in self.unreachable)
-            out.append(f"  no copter is left in the mission to take over: {names} stay uncollected")
-        else:
-            for why in dict.fromkeys(why for _, why in self.unreachable):
-                names = ", ".join(i for i, w in self.unreachable if w == why)
-                out.append(f"  {names} stay uncollected: {why}")
-        out += [f"  FAILED: {why}" for why in self.failed]
-        return out
+    def snapshots(self) -> list[VehicleSnapshot]: ...
 
-    @classmethod
-    def from_json(cls, doc: dict[str, Any]) -> ReplanEvent:
-        """Read back what ``dataclasses.asdict`` and JSON made of one (summary.json)."""
+    def set_out(self, out: dict[int, str]) -> None: ...
 
-        def pairs(key: str) -> tuple[tuple[int, Any], ...]:
-            return tuple((int(v), x) for v, x in doc[key])
-
-        return cls(
-            at_s=float(doc["at_s"]),
-            at_wall_s=float(doc["at_wall_s"]),
-            lost=tuple(int(v) for v in doc["lost"]),
-            reasons=tuple(str(r) for r in doc["reasons"]),
-            lost_at_m=tuple(
-                None if p is None else (float(p[0]), float(p[1])) for p in doc["lost_at_m"]
-            ),
-            moved=tuple((v, tuple(map(str, ids))) for v, ids in pairs("moved")),
-            routes=tuple((v, tuple(map(str, ids))) for v, ids in pairs("routes")),
-            expected_s=tuple((v, float(t)) for v, t in pairs("expected_s")),
-            expected_flight_s=tuple((v, float(t)) for v, t in pairs("expected_flight_s")),
-            paper_flight_s=tuple((v, float(t)) for v, t in pairs("paper_flight_s")),
-            tracks_m=tuple(
-                (v, tuple((float(e), float(n)) for e, n in track)) for v, track in pairs("tracks_m")
-            ),
-            unreachable=tuple((str(i), str(why)) for i, why in doc["unreachable"]),
-            failed=tuple(str(f) for f in doc["failed"]),
-            seconds=float(doc["seconds"]),
-        )
+    def replace_mission(self, vehicle: int, planned: PlannedVehicle) -> None: ...
 
 
 def _track(legs: Sequence[Leg]) -> tuple[Xy, ...]:
@@ -167,6 +90,9 @@ class InFlightReplanner:
     """Vehicles out of the mission, and why."""
     told_home: set[int] = field(default_factory=set)
     replans: list[ReplanEvent] = field(default_factory=list)
+    fleet: FleetHandle | None = None
+    """The watcher it re-plans for, once ``attach``ed."""
+    publish: Callable[[Event], None] | None = None
 
     def __post_init__(self) -> None:
         self._routes = {
@@ -174,6 +100,17 @@ class InFlightReplanner:
         }
         # Vehicles declared out for their silence, and when they were last heard then.
         self._last_heard_when_out: dict[int, float] = {}
+
+    def attach(self, fleet: FleetHandle, publisher: Publisher) -> None:
+        """Re-plan for ``fleet`` at each of its ``Tick``s; say things through ``publisher``."""
+        self.fleet = fleet
+        self.publish = publisher.publish
+        self.say = lambda text: publisher.publish(Notice(text))
+        publisher.subscribe(self)
+
+    def on_event(self, event: Event) -> None:
+        if isinstance(event, Tick) and self.fleet is not None:
+            self.tick(self.fleet)
 
     # -- deciding -------------------------------------------------------------------------
 
@@ -196,7 +133,7 @@ class InFlightReplanner:
             return f"switched to {snap.mode} on its own at item {snap.item or 0}/{snap.items_total}"
         return None
 
-    def tick(self, monitor: Monitor) -> None:
+    def tick(self, monitor: FleetHandle) -> None:
         """Look for vehicles newly out (re-plan for them) and lost ones back (send them home)."""
         snaps = {s.vehicle: s for s in monitor.snapshots()}
         for vehicle in sorted(self._last_heard_when_out):
@@ -243,7 +180,7 @@ class InFlightReplanner:
             snaps = {s.vehicle: s for s in monitor.snapshots()}
 
     def _declare_out(
-        self, monitor: Monitor, snaps: dict[int, VehicleSnapshot], new: dict[int, str]
+        self, monitor: FleetHandle, snaps: dict[int, VehicleSnapshot], new: dict[int, str]
     ) -> None:
         for vehicle in new:
             snap = snaps[vehicle]
@@ -264,7 +201,7 @@ class InFlightReplanner:
     # -- re-planning ----------------------------------------------------------------------
 
     def _replan(
-        self, monitor: Monitor, snaps: dict[int, VehicleSnapshot], new: dict[int, str]
+        self, monitor: FleetHandle, snaps: dict[int, VehicleSnapshot], new: dict[int, str]
     ) -> dict[int, str]:
         """Re-plan for the vehicles ``new``ly out; the copters whose upload failed, and why."""
         started = time.monotonic()
@@ -305,6 +242,8 @@ class InFlightReplanner:
                 **outcome,
             )
             self.replans.append(event)
+            if self.publish is not None:
+                self.publish(event)
             for line in event.lines():
                 self.say(line)
 

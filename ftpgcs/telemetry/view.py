@@ -1,4 +1,7 @@
-"""The fleet's live table in a terminal: render() makes the text, LiveView shows it."""
+"""The fleet's live table in a terminal: render() makes the text, LiveView shows it.
+
+``TerminalView`` is the monitor's subscriber (events.py) that drives a LiveView.
+"""
 
 from __future__ import annotations
 
@@ -6,12 +9,9 @@ import shutil
 from collections.abc import Sequence
 from typing import TextIO
 
-from ftpgcs.telemetry.state import (
-    PlannedFleet,
-    VehicleSnapshot,
-    collected_sensors,
-    fleet_data,
-)
+from ftpgcs.telemetry.events import Event, FleetSnapshot, MonitorEnded, MonitorStarted, Notice
+from ftpgcs.telemetry.planned import PlannedFleet, collected_sensors
+from ftpgcs.telemetry.state import VehicleSnapshot, fleet_data
 
 LIST_SENSORS_UP_TO = 12
 """Sensor ids are listed for fields this small; larger ones get counts only."""
@@ -316,3 +316,32 @@ class LiveView:
         self.out.write("\n".join(lines) + "\n")
         self.out.flush()
         self._drawn_lines = len(lines)
+
+
+class TerminalView:
+    """The subscriber that shows the flight while ``Monitor.run`` runs: the live view, or
+    (asked for none) the notices as plain lines. Silent outside a run."""
+
+    def __init__(self, out: TextIO, plan: PlannedFleet) -> None:
+        self.out = out
+        self.plan = plan
+        self._live: LiveView | None = None
+        self._running = False
+
+    def on_event(self, event: Event) -> None:
+        if isinstance(event, MonitorStarted):
+            self._running = True
+            self._live = LiveView(self.out, self.plan) if event.live_view else None
+        elif not self._running:
+            return
+        elif isinstance(event, Notice):
+            if self._live is not None:
+                self._live.notice(event.text)
+            else:
+                print(event.text, file=self.out, flush=True)
+        elif isinstance(event, FleetSnapshot) and self._live is not None:
+            self._live.update(event.vehicles, event.at_s)
+        elif isinstance(event, MonitorEnded):
+            if self._live is not None:
+                self._live.close(event.vehicles, event.at_s)
+            self._running = False
