@@ -44,13 +44,10 @@ def bundled_example() -> Path:
 def run_demo(args: argparse.Namespace) -> int:
     from ftpgcs.sim.fleet import SimFleet
     from ftpgcs.sim.sitl import SitlFleet
-    from ftpgcs.telemetry.listener import (
-        check_log_dir,
-        default_timeout_s,
-        log_bytes_needed,
-        open_monitor,
-    )
+    from ftpgcs.telemetry.logs import check_log_dir, log_bytes_needed
+    from ftpgcs.telemetry.plan_dir import default_timeout_s
     from ftpgcs.telemetry.report import format_report, write_report
+    from ftpgcs.telemetry.session import open_monitor
 
     autopilot = getattr(args, "autopilot", None) or "sim"
     given_firmware: str | None = args.firmware
@@ -126,9 +123,9 @@ def run_demo(args: argparse.Namespace) -> int:
             # The lost-after time is the vehicles' (simulated) seconds: the monitor counts
             # the ground station's.
             lost_after_s = args.lost_after / speedup if replan else None
-            monitor = open_monitor(plan_dir, targets, links, log_dir, lost_after_s=lost_after_s)
-            if monitor.replanner is not None:
-                monitor.replanner.clock_scale = speedup
+            monitor = open_monitor(
+                plan_dir, targets, links, log_dir, lost_after_s=lost_after_s, clock_scale=speedup
+            )
             print("3. uploading, verifying by download, starting")
             board = ProgressBoard([t.vehicle for t in targets])
             outcomes = upload_fleet(

@@ -18,6 +18,7 @@ FloatArray = NDArray[np.float64]
 # Both are the same datum, so the transformation between them is an exact conversion.
 _GEODETIC_3D = "EPSG:4979"
 _ECEF = "EPSG:4978"
+_POINTS_KEPT = 65536  # then forgotten at once: a bound on the memory of a long flight
 
 
 def check_origin(lat_deg: float, lon_deg: float, alt_amsl_m: float) -> None:
@@ -71,6 +72,11 @@ class LocalFrame:
     _origin_ecef_m: FloatArray = field(init=False, repr=False, compare=False)
     # Rows are the east, north and up unit vectors in ECEF; ENU = rotation @ (ECEF - origin).
     _rotation: FloatArray = field(init=False, repr=False, compare=False)
+    # Points already converted by to_local: the mission builder and the checks convert every
+    # item of every mission several times (30,000 conversions on a field of 10,000 sensors).
+    _points: dict[tuple[float, float, float], tuple[float, float, float]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         check_origin(self.lat_deg, self.lon_deg, self.alt_amsl_m)
@@ -171,6 +177,21 @@ class LocalFrame:
         base's altitude; its ``up_m`` is then the small curvature drop, not exactly 0.
         """
         alt = self.alt_amsl_m if alt_amsl_m is None else alt_amsl_m
+        key = (lat_deg, lon_deg, alt)
+        if all(type(v) is float for v in key):  # a point: asked for again, it is known
+            known = self._points.get(key)  # type: ignore[arg-type]
+            if known is not None:
+                return known
+            point = self._to_local(lat_deg, lon_deg, alt)
+            if len(self._points) >= _POINTS_KEPT:
+                self._points.clear()
+            self._points[key] = point  # type: ignore[index, assignment]
+            return point
+        return self._to_local(lat_deg, lon_deg, alt)
+
+    def _to_local(
+        self, lat_deg: ArrayLike, lon_deg: ArrayLike, alt: ArrayLike
+    ) -> tuple[float, float, float] | tuple[FloatArray, FloatArray, FloatArray]:
         geo = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (lon_deg, lat_deg, alt)))
         ecef = np.stack(self._transformer.transform(geo[0], geo[1], geo[2]))
         ecef -= self._origin_ecef_m.reshape((3,) + (1,) * (ecef.ndim - 1))

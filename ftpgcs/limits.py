@@ -50,6 +50,8 @@ def replanner(scenario: Scenario, firmware: Firmware, algorithm: str) -> Replann
 
 def check_limits(scenario: Scenario, missions: FleetMissions, replan: Replanner) -> None:
     """Raise InputError for the first limit the missions break (nothing else happens)."""
+    if not scenario.limits.any:
+        return  # nothing to break: skip converting every item of every mission
     fence = _fence(scenario)
     for mission in missions.missions:
         breach = next(_breaches(scenario, mission, fence), None)

@@ -19,7 +19,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
-from scipy.spatial import cKDTree
+import numpy as np
 
 from ftpgcs.autopilots import Autopilot, autopilot
 from ftpgcs.errors import InputError, PlanningError
@@ -125,9 +125,14 @@ def mission_from_items(
 # --- plan -> items ---------------------------------------------------------------------------
 
 
-def _position(frame: LocalFrame, point: Point) -> tuple[int, int]:
-    lat, lon = frame.on_field(point[0], point[1])
-    return deg_e7(float(lat)), deg_e7(float(lon))
+def _positions(frame: LocalFrame, points: Sequence[Point]) -> list[tuple[int, int]]:
+    """The stored (lat, lon) of each point on the field, in one conversion: a conversion per
+    point cost a second on a fleet of 1,000 sensors' legs."""
+    if not points:
+        return []
+    east_north = np.array([p[:2] for p in points], dtype=float)
+    lat, lon = frame.on_field(east_north[:, 0], east_north[:, 1])
+    return [(deg_e7(a), deg_e7(b)) for a, b in zip(lat.tolist(), lon.tolist(), strict=True)]
 
 
 def _items_for(
@@ -140,8 +145,8 @@ def _items_for(
     rel = MavFrame.GLOBAL_RELATIVE_ALT
     items += pilot.speed_items(fleet.horizontal_speed_m_s, fleet.vertical_speed_m_s)
     waypoint_p2 = pilot.waypoint_param2(acceptance_m)
-    for leg in vehicle.legs:
-        x, y = _position(frame, leg.end)
+    positions = _positions(frame, [leg.end for leg in vehicle.legs])
+    for leg, (x, y) in zip(vehicle.legs, positions, strict=True):
         z = float32(leg.end[2])
         match leg.kind:
             case LegKind.TAKEOFF:
@@ -415,7 +420,7 @@ def mission_legs(
     """
     pilot = autopilot(mission.firmware)
     r = problem.disk_radius_m
-    tree = cKDTree(problem.xy_m)
+    tree = problem.sensor_tree
     legs: list[Leg] = []
     owner: list[int] = []
     vf, vh = problem.fleet.horizontal_speed_m_s, problem.fleet.vertical_speed_m_s

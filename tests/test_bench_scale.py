@@ -17,14 +17,24 @@ from ftpgcs.bench.scale import (
     parse_cases,
     run,
     scale_problem,
+    time_command,
     write_csv,
 )
 from ftpgcs.cli import main
-from ftpgcs.errors import InputError
+from ftpgcs.errors import InputError, PlanningError
 
 
-def _row(n: int, m: int, seconds: float, grounded: int = 0, e_max_s: float = 500.0) -> ScaleRow:
-    return ScaleRow(Case(n, m), "balanced", (seconds,), 150.0, e_max_s, 400.0, 480.0, grounded)
+def _row(
+    n: int,
+    m: int,
+    seconds: float,
+    grounded: int = 0,
+    e_max_s: float = 500.0,
+    command_s: tuple[float, ...] = (),
+) -> ScaleRow:
+    return ScaleRow(
+        Case(n, m), "balanced", (seconds,), 150.0, e_max_s, 400.0, 480.0, grounded, command_s
+    )
 
 
 def test_cases_are_pairs_and_a_bare_size_gets_one_copter_per_hundred() -> None:
@@ -54,7 +64,8 @@ def test_table_marks_targets_and_says_why_copters_stay_on_the_ground() -> None:
     text = format_table(rows)
     lines = text.splitlines()
     assert lines[0] == "algorithm balanced"
-    assert lines[1].split()[:4] == ["n", "m", "plan_s", "peak_MB"]
+    assert lines[1].split()[:5] == ["n", "m", "plan_s", "command_s", "peak_MB"]
+    assert lines[2].split()[3] == "-"  # the command not timed
     assert "time < 0.5 s met" in lines[2] and "memory < 2 GB met" in lines[2]
     assert "time < 3 s NOT met" in lines[3]
     assert lines[3].split()[-1] != "-"  # a growth exponent
@@ -64,8 +75,26 @@ def test_table_marks_targets_and_says_why_copters_stay_on_the_ground() -> None:
     )
 
 
+def test_the_command_is_judged_against_its_own_targets() -> None:
+    rows = [
+        _row(1000, 20, 2.0, command_s=(2.9, 3.4, 2.5)),
+        _row(10000, 100, 20.0, command_s=(26.0, 24.0, 27.5)),
+        _row(80, 9, 0.2, command_s=(1.2,)),
+    ]
+    lines = format_table(rows).splitlines()
+    assert lines[2].split()[2:4] == ["2.00", "2.90"]  # the medians: planner, command
+    assert "time < 3 s met, command < 3 s met" in lines[2]
+    assert lines[3].split()[3] == "26.00" and "command < 25 s NOT met" in lines[3]
+    assert lines[4].split()[3] == "1.20" and "command <" not in lines[4]  # no target there
+    assert [r.command_met for r in rows] == [True, False, None]
+
+
 def test_measured_cases_fill_the_table_and_the_csv(tmp_path: Path) -> None:
-    rows = run([Case(6, 1), Case(15, 2)], "balanced", repeats=2, seed=3, isolate=False)
+    # The planner alone here (each run of the command is a second of start-up): the command's
+    # own timing is measured in test_cli_runs_each_case_in_its_own_process.
+    rows = run(
+        [Case(6, 1), Case(15, 2)], "balanced", repeats=2, seed=3, isolate=False, command=False
+    )
     assert [(r.case.sensors, r.case.vehicles) for r in rows] == [(6, 1), (15, 2)]
     for row in rows:
         assert len(row.plan_s) == 2 and row.median_s > 0
@@ -84,6 +113,8 @@ def test_measured_cases_fill_the_table_and_the_csv(tmp_path: Path) -> None:
         assert float(r["median_plan_s"]) == pytest.approx(row.median_s, abs=1e-4)
         assert len(r["plan_s"].split()) == 2
         assert r["memory_target_met"] == "true" and r["time_target_met"] == ""
+        assert row.command_s == () and row.command_median_s is None
+        assert r["median_command_s"] == r["command_s"] == r["command_target_met"] == ""
     assert not math.isnan(rows[1].ratio)
 
 
@@ -96,7 +127,27 @@ def test_cli_runs_each_case_in_its_own_process(
     assert code == 0
     assert "algorithm balanced" in out and "memory < 2 GB met" in out
     assert (tmp_path / "scale.csv").is_file()
-    assert "case 1/1: n = 8, m = 2" in err
+    assert "case 1/1: n = 8, m = 2" in err and "case 1/1: ftpgcs plan, 1 run(s)" in err
+    # ftpgcs plan ran as a process of its own: slower than the planner alone, and in the CSV.
+    measured = out.splitlines()[2].split()
+    assert measured[:2] == ["8", "2"] and float(measured[3]) > float(measured[2]) > 0
+    with (tmp_path / "scale.csv").open() as f:
+        (row,) = csv.DictReader(f)
+    assert float(row["median_command_s"]) == pytest.approx(float(measured[3]), abs=0.01)
+    assert len(row["command_s"].split()) == 1 and row["command_target_met"] == ""
+
+
+def test_cli_can_leave_the_command_out(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["bench", "scale", "--cases", "8:2", "--repeats", "1", "--algorithm", "balanced"]
+    assert main([*args, "--no-command"]) == 0
+    out, err = capsys.readouterr()
+    assert out.splitlines()[2].split()[3] == "-" and "ftpgcs plan" not in err
+
+
+def test_a_failing_command_is_an_error_naming_the_case(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr("sys.executable", "false")  # a "python" that fails at once
+    with pytest.raises(PlanningError, match="n = 6, m = 1 exited with 1"):
+        time_command(Case(6, 1), "balanced", repeats=1, seed=3)
 
 
 def test_cli_names_an_unknown_algorithm(capsys: pytest.CaptureFixture[str]) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from ftpgcs.cli import main
+from ftpgcs.cli import build_parser, main
 from ftpgcs.formats.plan_json import read_plan
 from ftpgcs.planning.evaluate import evaluate
 from ftpgcs.scenario import load_scenario
@@ -114,3 +114,69 @@ def test_check_refuses_a_file_it_cannot_read(tmp_path: Path, capsys) -> None:
     bad.write_text("QGC WPL 110\n0 1 0 16\n")
     assert main(["check", str(DATA / "small.toml"), str(bad)]) == 2
     assert "line 2" in capsys.readouterr().err
+
+
+def test_plan_loads_neither_the_link_nor_the_watcher_nor_the_simulator(tmp_path: Path) -> None:
+    # Each is seconds of a user's wait at start-up; plan without --upload needs none of them.
+    code = (
+        "import sys\n"
+        "from ftpgcs.cli import main\n"
+        f"assert main(['plan', {str(DATA / 'small.toml')!r}, '--out', {str(tmp_path)!r}]) == 0\n"
+        "print(' '.join(sorted(sys.modules)))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = done.stdout.splitlines()[-1].split()
+    banned = ("pymavlink", "mavsdk", "grpc", "ftpgcs.link", "ftpgcs.telemetry", "ftpgcs.sim")
+    assert [m for m in loaded if m.startswith((*banned, "ftpgcs.bench"))] == []
+    assert "ftpgcs.formats.plot" in loaded  # and it did draw
+
+
+def test_help_loads_no_numerical_or_link_library() -> None:
+    # `ftpgcs --help` and a mistyped option answer at once: SciPy, PROJ and matplotlib are
+    # loaded by the commands that use them, when they run.
+    code = (
+        "import sys\n"
+        "from ftpgcs.cli import build_parser\n"
+        "build_parser().format_help()\n"
+        "print(' '.join(sorted(sys.modules)))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = done.stdout.split()
+    heavy = ("numpy", "scipy", "pyproj", "matplotlib", "shapely", "pymavlink", "mavsdk")
+    assert [m for m in loaded if m.split(".")[0] in heavy] == []
+
+
+def test_the_algorithm_choices_are_the_planners() -> None:
+    from ftpgcs.cli.options import ALGORITHM_NAMES, DEFAULT_ALGORITHM
+    from ftpgcs.planning.solve import ALGORITHMS
+    from ftpgcs.planning.solve import DEFAULT_ALGORITHM as PLANNERS_DEFAULT
+
+    assert tuple(sorted(ALGORITHMS)) == ALGORITHM_NAMES
+    assert DEFAULT_ALGORITHM == PLANNERS_DEFAULT
+    for command in (["plan", "s.toml", "--out", "o"], ["demo"]):
+        assert build_parser().parse_args(command).algorithm == PLANNERS_DEFAULT
+
+
+def test_the_lost_after_default_is_the_re_planners() -> None:
+    from ftpgcs.cli.options import DEFAULT_LOST_AFTER_S
+    from ftpgcs.telemetry import LOST_AFTER_S
+
+    assert DEFAULT_LOST_AFTER_S == LOST_AFTER_S
+    args = build_parser().parse_args(["monitor", "--plan", "p", "udpin:127.0.0.1:1"])
+    assert args.lost_after == LOST_AFTER_S
+
+
+def test_every_command_is_there_and_python_m_ftpgcs_runs_it() -> None:
+    parser = build_parser()
+    for argv in (
+        ["report", "d"],
+        ["sim", "--home", "1,2,3"],
+        ["bench", "scale"],
+        ["check", "a", "b"],
+    ):
+        assert callable(parser.parse_args(argv).func)
+    done = subprocess.run(
+        [sys.executable, "-m", "ftpgcs", "--help"], capture_output=True, text=True, check=True
+    )
+    for command in ("plan", "monitor", "setup-signing", "demo", "sim", "report", "upload", "check"):
+        assert f"    {command} " in done.stdout

@@ -10,6 +10,7 @@ from scipy.integrate import quad
 
 from ftpgcs.planning.evaluate import evaluate
 from ftpgcs.planning.plan import Leg, LegKind
+from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.radio import leg_data, rate
 from ftpgcs.planning.solve import plan_balanced
 from tests.conftest import PAPER_RADIO, make_problem, random_field
@@ -85,3 +86,29 @@ def test_the_fleet_at_once_gives_what_each_leg_gives_alone() -> None:
         assert result.collected[k] == pytest.approx(alone, rel=1e-9, abs=1e-12)
         assert result.vehicle_time_s[k] == sum(leg.duration_s(f) for leg in legs)
     assert result.all_collected and not result.violations
+
+
+def test_a_vehicle_flown_before_counts_as_if_flown_afresh() -> None:
+    # The evaluator remembers the vehicles it has flown: what it answers for a fleet that
+    # shares vehicles with earlier ones must be what it answers knowing nothing.
+    from ftpgcs.planning.evaluate import _MEMOS
+
+    rng = np.random.default_rng(11)
+    p = make_problem(random_field(rng, 14), rng.uniform(1.0, 3.0, 14), vehicles=3)
+    fleet = [list(v.legs) for v in plan_balanced(p).vehicles]
+    longer = [*fleet[1][:-1], Leg(LegKind.HOVER, fleet[1][-1].start, fleet[1][-1].start, 5.0)]
+    asked = [fleet, [fleet[1], fleet[0], fleet[2]], [fleet[0], longer, fleet[2]], fleet[:2]]
+    remembered = [evaluate(p, legs) for legs in asked]
+    _MEMOS.clear()
+    for legs, known in zip(asked, remembered, strict=True):
+        fresh = evaluate(p, legs)
+        _MEMOS.clear()
+        assert known.vehicle_time_s == fresh.vehicle_time_s
+        assert np.array_equal(known.collected, fresh.collected)
+        assert known.violations == fresh.violations
+    assert remembered[2].vehicle_time_s[1] == pytest.approx(fleet_time(p, longer))
+    assert remembered[1].vehicle_time_s[:2] == remembered[0].vehicle_time_s[1::-1]
+
+
+def fleet_time(p: Problem, legs: list[Leg]) -> float:
+    return sum(leg.duration_s(p.fleet) for leg in legs)

@@ -1,6 +1,7 @@
 """`ftpgcs bench replan`: how long an in-flight re-plan takes, against issue 11's target.
 
-Each run is ``ftpgcs demo`` on a seeded Fig. 7-like field (``scale.scale_problem``: the
+Each run is ``ftpgcs demo``, run as a user runs it (``python -m ftpgcs``, a process of its
+own), on a seeded Fig. 7-like field (``scale.scale_problem``: the
 paper's density, base at the centre) flown by our simulated copters, with one copter lost
 for good part of the way round (``--lose-vehicle``). The time measured is the re-planner's
 own (``ReplanEvent.seconds``, from summary.json): from the decision that the copter is out
@@ -12,10 +13,10 @@ counts as failed.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import statistics
+import subprocess
+import sys
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -42,8 +43,7 @@ class ReplanRun:
 
 
 def run_once(case: Case, seed: int, lose: int, after_s: float, speedup: float) -> ReplanRun:
-    from ftpgcs.cli import main
-
+    """One ``ftpgcs demo`` run, as a user starts it: a process of its own."""
     problem = scale_problem(case, seed)
     frame = LocalFrame(SUITE_BASE.lat_deg, SUITE_BASE.lon_deg, SUITE_BASE.alt_amsl_m)
     scenario = Scenario(f"replan-n{case.sensors}-m{case.vehicles}", SUITE_BASE, problem, frame)
@@ -51,11 +51,15 @@ def run_once(case: Case, seed: int, lose: int, after_s: float, speedup: float) -
         path = Path(tmp) / "field.toml"
         path.write_text(scenario_toml(scenario), encoding="utf-8")
         out = Path(tmp) / "demo"
-        argv = ["demo", str(path), "--out", str(out), "--speedup", f"{speedup:g}"]
-        argv += ["--lose-vehicle", str(lose), "--after", f"{after_s:g}"]
-        with contextlib.redirect_stdout(io.StringIO()):
-            code = main(argv)
-        doc = json.loads((out / "flight" / "summary.json").read_text(encoding="utf-8"))
+        argv = [sys.executable, "-m", "ftpgcs", "demo", str(path), "--out", str(out)]
+        argv += ["--speedup", f"{speedup:g}", "--lose-vehicle", str(lose)]
+        argv += ["--after", f"{after_s:g}"]
+        # Its stderr (a failure's one line) reaches the user; the live view does not.
+        code = subprocess.run(argv, stdout=subprocess.DEVNULL, check=False).returncode
+        summary = out / "flight" / "summary.json"
+        if not summary.is_file():  # the demo failed before it flew (its stderr said why)
+            return ReplanRun(seed, code, None, 0, False)
+        doc = json.loads(summary.read_text(encoding="utf-8"))
     events = doc.get("replan_events", [])
     seconds = float(events[0]["seconds"]) if events else None
     taken = sum(len(ids) for _, ids in events[0]["moved"]) if events else 0

@@ -7,6 +7,11 @@ copters. Every case is planned in a child process of its own, so that its peak m
 (the process's peak resident set, interpreter and libraries included) is its own and one
 case's garbage does not slow the next. The planning time is the median of the repeats; the
 growth exponent is log(t2 / t1) / log(n2 / n1) between consecutive sizes.
+
+Beside the planner, the whole command is timed as a user times it: the case's field written
+as a scenario file and ``python -m ftpgcs plan FILE --out DIR`` run as a process of its own
+(interpreter start, imports, planning in the firmware's shrunk disks, the missions, their
+checks, every file and the picture), the median of the repeats, against issue 19's targets.
 """
 
 from __future__ import annotations
@@ -17,21 +22,27 @@ import math
 import multiprocessing
 import resource
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from ftpgcs.errors import InputError
+from ftpgcs.errors import InputError, PlanningError
 from ftpgcs.planning.problem import Fleet, Problem, Radio
 
 DEFAULT_CASES = "80:9,1000:20,10000:100"
 
 TIME_TARGETS_S: dict[tuple[int, int], float] = {(80, 9): 0.5, (1000, 20): 3.0, (10000, 100): 30.0}
 """Issue 9's planning-time targets on this 2-core machine, by (sensors, copters)."""
+
+COMMAND_TARGETS_S: dict[tuple[int, int], float] = {(1000, 20): 3.0, (10000, 100): 25.0}
+"""Issue 19's targets for the whole ``ftpgcs plan`` command, as a user times it."""
 
 MEMORY_TARGET_MB = 2048.0
 """Issue 9's peak-memory target, for every case."""
@@ -109,10 +120,26 @@ class ScaleRow:
     """The farthest disk's round trip: no fleet of any size does better."""
     grounded: int
     """Copters with nothing to fly."""
+    command_s: tuple[float, ...] = ()
+    """Wall-clock time of each run of the whole ``ftpgcs plan`` command (none: not timed)."""
 
     @property
     def median_s(self) -> float:
         return statistics.median(self.plan_s)
+
+    @property
+    def command_median_s(self) -> float | None:
+        return statistics.median(self.command_s) if self.command_s else None
+
+    @property
+    def command_target_s(self) -> float | None:
+        return COMMAND_TARGETS_S.get((self.case.sensors, self.case.vehicles))
+
+    @property
+    def command_met(self) -> bool | None:
+        """Under the command's target (None: no target, or not timed)."""
+        median, target = self.command_median_s, self.command_target_s
+        return None if median is None or target is None else median < target
 
     @property
     def ratio(self) -> float:
@@ -154,6 +181,37 @@ def measure(case: Case, algorithm: str, repeats: int, seed: int) -> ScaleRow:
     )
 
 
+def time_command(case: Case, algorithm: str, repeats: int, seed: int) -> tuple[float, ...]:
+    """Run ``ftpgcs plan`` on the case's field ``repeats`` times, each a process of its own,
+    as a user starts it; the wall-clock time of each run, from start to exit."""
+    from ftpgcs.bench.suite import SUITE_BASE
+    from ftpgcs.geodesy import LocalFrame
+    from ftpgcs.scenario import Scenario, scenario_toml
+
+    problem = scale_problem(case, seed)
+    frame = LocalFrame(SUITE_BASE.lat_deg, SUITE_BASE.lon_deg, SUITE_BASE.alt_amsl_m)
+    scenario = Scenario(f"scale-n{case.sensors}-m{case.vehicles}", SUITE_BASE, problem, frame)
+    times = []
+    with tempfile.TemporaryDirectory(prefix="ftpgcs-bench-scale-") as tmp:
+        path = Path(tmp) / "field.toml"
+        path.write_text(scenario_toml(scenario), encoding="utf-8")
+        argv = [sys.executable, "-m", "ftpgcs", "plan", str(path), "--algorithm", algorithm]
+        for k in range(repeats):
+            out = Path(tmp) / f"plan-{k}"  # a fresh directory, as a first run writes into
+            start = time.perf_counter()
+            done = subprocess.run(
+                [*argv, "--out", str(out)], capture_output=True, text=True, check=False
+            )
+            times.append(time.perf_counter() - start)
+            if done.returncode != 0:
+                why = done.stderr.strip().splitlines()[-1:] or ["no message"]
+                raise PlanningError(
+                    f"ftpgcs plan on n = {case.sensors}, m = {case.vehicles} exited with "
+                    f"{done.returncode}: {why[0]}"
+                )
+    return tuple(times)
+
+
 def run(
     cases: Sequence[Case],
     algorithm: str | None = None,
@@ -161,8 +219,11 @@ def run(
     seed: int = 2024,
     progress: Callable[[str], None] | None = None,
     isolate: bool = True,
+    command: bool = True,
 ) -> list[ScaleRow]:
-    """Measure every case, each in a fresh child process unless ``isolate`` is False."""
+    """Measure every case, each in a fresh child process unless ``isolate`` is False; with
+    ``command``, time the whole ``ftpgcs plan`` on it too (after the planner, never beside it:
+    the two would share the cores)."""
     if algorithm is None:
         from ftpgcs.planning.solve import DEFAULT_ALGORITHM
 
@@ -180,9 +241,14 @@ def run(
             # spawn, not fork: the child starts clean, so its peak memory is the case's own.
             context = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
-                rows.append(pool.submit(measure, case, algorithm, repeats, seed).result())
+                row = pool.submit(measure, case, algorithm, repeats, seed).result()
         else:
-            rows.append(measure(case, algorithm, repeats, seed))
+            row = measure(case, algorithm, repeats, seed)
+        if command:
+            if progress is not None:
+                progress(f"case {k}/{len(cases)}: ftpgcs plan, {repeats} run(s)")
+            row = replace(row, command_s=time_command(case, algorithm, repeats, seed))
+        rows.append(row)
     return rows
 
 
@@ -204,8 +270,8 @@ def _verdict(ok: bool) -> str:
 def format_table(rows: Sequence[ScaleRow]) -> str:
     """The report: one line per case, then the targets and what the spare copters mean."""
     header = (
-        f"{'n':>6} {'m':>4} {'plan_s':>8} {'peak_MB':>8} {'E_max_s':>9} {'E/bound':>8} "
-        f"{'grounded':>8} {'growth':>6}  targets"
+        f"{'n':>6} {'m':>4} {'plan_s':>8} {'command_s':>9} {'peak_MB':>8} {'E_max_s':>9} "
+        f"{'E/bound':>8} {'grounded':>8} {'growth':>6}  targets"
     )
     lines = [f"algorithm {rows[0].algorithm}" if rows else "no cases", header]
     for row, growth in zip(rows, growth_exponents(rows), strict=True):
@@ -213,12 +279,18 @@ def format_table(rows: Sequence[ScaleRow]) -> str:
         target = row.time_target_s
         if target is not None:
             marks.append(f"time < {target:g} s {_verdict(row.median_s < target)}")
+        command_target, command_median = row.command_target_s, row.command_median_s
+        if command_target is not None and command_median is not None:
+            met = _verdict(command_median < command_target)
+            marks.append(f"command < {command_target:g} s {met}")
+        command = "-" if command_median is None else f"{command_median:.2f}"
         marks.append(
             f"memory < {MEMORY_TARGET_MB / 1024:g} GB {_verdict(row.peak_mb < MEMORY_TARGET_MB)}"
         )
         lines.append(
             f"{row.case.sensors:>6} {row.case.vehicles:>4} {row.median_s:>8.2f} "
-            f"{row.peak_mb:>8.0f} {row.e_max_s:>9.1f} {row.ratio:>8.3f} {row.grounded:>8} "
+            f"{command:>9} {row.peak_mb:>8.0f} {row.e_max_s:>9.1f} {row.ratio:>8.3f} "
+            f"{row.grounded:>8} "
             f"{'-' if growth is None else f'{growth:.2f}':>6}  " + ", ".join(marks)
         )
     for row in rows:
@@ -238,7 +310,8 @@ def format_table(rows: Sequence[ScaleRow]) -> str:
                 f"farthest sensor's round trip ({row.reach_s:.1f} s): no fleet does better"
             )
     lines.append(
-        "plan_s: median wall-clock of the planner; peak_MB: the case's own process; "
+        "plan_s: median wall-clock of the planner; command_s: of the whole ftpgcs plan (its "
+        "process, every file and the picture); peak_MB: the planner's own process; "
         "E/bound: longest mission over the provable lower bound; growth: time exponent in n"
     )
     return "\n".join(lines)
@@ -260,6 +333,10 @@ CSV_COLUMNS = (
     "time_target_s",
     "time_target_met",
     "memory_target_met",
+    "median_command_s",
+    "command_s",
+    "command_target_s",
+    "command_target_met",
 )
 
 
@@ -288,6 +365,10 @@ def write_csv(rows: Sequence[ScaleRow], path: Path) -> Path:
                     "" if target is None else f"{target:g}",
                     "" if target is None else str(row.median_s < target).lower(),
                     str(row.peak_mb < MEMORY_TARGET_MB).lower(),
+                    "" if row.command_median_s is None else f"{row.command_median_s:.4f}",
+                    " ".join(f"{t:.4f}" for t in row.command_s),
+                    "" if row.command_target_s is None else f"{row.command_target_s:g}",
+                    "" if row.command_met is None else str(row.command_met).lower(),
                 ]
             )
     return path

@@ -150,10 +150,13 @@ def _disks(scenario: Scenario) -> list[Feature]:
     angle = np.arange(DISK_VERTICES) * (2 * math.pi / DISK_VERTICES)
     east = problem.xy_m[:, :1] + r * np.cos(angle)
     north = problem.xy_m[:, 1:] + r * np.sin(angle)
-    lon, lat = _lon_lat(scenario, east, north)
+    lat_deg, lon_deg = scenario.frame.on_field(east, north)
+    # (n, corners, 2) [lon, lat] pairs, rounded as _lon_lat rounds: made into lists in one go.
+    rings = np.stack(
+        [np.round(lon_deg, _DEG_DECIMALS), np.round(lat_deg, _DEG_DECIMALS)], axis=-1
+    ).tolist()
     features = []
-    for i, sensor in enumerate(problem.sensors):
-        ring = [[x, y] for x, y in zip(lon[i], lat[i], strict=True)]
+    for ring, sensor in zip(rings, problem.sensors, strict=True):
         ring.append(list(ring[0]))
         properties = {"kind": "disk", "id": sensor.id, "radius_m": r}
         features.append(_feature({"type": "Polygon", "coordinates": [ring]}, properties))

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ftpgcs.errors import InputError
+from ftpgcs.formats.json_text import dumps_indented
 from ftpgcs.mission import FleetMissions
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, VehiclePlan
 from ftpgcs.planning.problem import Problem
@@ -117,7 +118,7 @@ def plan_json_text(
     missions: FleetMissions | None = None,
 ) -> str:
     doc = plan_to_json(plan, problem, scenario_name, missions)
-    return json.dumps(doc, indent=1, allow_nan=False) + "\n"
+    return dumps_indented(doc, 1) + "\n"
 
 
 def read_plan(path: Path, problem: Problem) -> FlightPlan:

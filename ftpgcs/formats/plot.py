@@ -12,12 +12,14 @@ import numpy as np
 from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import PatchCollection
+from matplotlib.collections import PolyCollection
 from matplotlib.colors import to_hex
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle, Patch
+from matplotlib.patches import Patch, PathPatch
+from matplotlib.path import Path as MplPath
 from matplotlib.patheffects import withStroke
+from matplotlib.transforms import Affine2D, ScaledTranslation
 
 from ftpgcs.formats.atomic import write_bytes
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point
@@ -28,6 +30,7 @@ _MAP_IN = 7.5  # the map's longer side in inches; the legends go beside it
 _LEGEND_ROWS = 16  # vehicles per legend column, so 30 vehicles still fit beside the map
 _DISK_FACE = "#e3eef8"
 _DISK_EDGE = "#9dbbd9"
+_KEY_GAP_IN = 0.2  # between the vehicles' legend and the key below it
 
 
 def _palette() -> list[str]:
@@ -103,13 +106,12 @@ def render_plot(scenario: Scenario, plan: FlightPlan) -> bytes:
     ax, legend_ax = figure.subplots(1, 2, width_ratios=[map_w_in, legend_in])
     legend_ax.set_axis_off()
 
-    ax.add_collection(
-        PatchCollection(
-            [Circle((s.east_m, s.north_m), r) for s in problem.sensors],
-            facecolor=_DISK_FACE,
-            edgecolor=_DISK_EDGE,
-            linewidth=0.8,
-            zorder=1,
+    # Every disk in one path: one artist to draw, whatever the field's size (an artist per
+    # disk took most of a second at 1,000 sensors). Added as an artist, not a patch, because
+    # the axes' limits are set below and finding a path of curves' extent is slow.
+    ax.add_artist(
+        PathPatch(
+            _disks_path(xy, r), facecolor=_DISK_FACE, edgecolor=_DISK_EDGE, linewidth=0.8, zorder=1
         )
     )
     ax.scatter(xy[:, 0], xy[:, 1], s=12, color="black", zorder=5)
@@ -129,6 +131,8 @@ def render_plot(scenario: Scenario, plan: FlightPlan) -> bytes:
 
     longest = max(range(m), key=lambda k: plan.vehicles[k].predicted_time_s) if m else -1
     vehicle_handles: list[Line2D] = []
+    heads: list[tuple[float, float, float]] = []
+    head_colours: list[str] = []
     for k, vehicle in enumerate(plan.vehicles, start=1):
         colour = vehicle_colour(k, m)
         points = np.array(track_points(vehicle.legs), dtype=float).reshape(-1, 3)
@@ -139,10 +143,13 @@ def render_plot(scenario: Scenario, plan: FlightPlan) -> bytes:
         if not vehicle.legs:
             line.set_linestyle(":")
         vehicle_handles.append(line)
-        _arrows(ax, points, colour)
+        vehicle_heads = _arrows(points)
+        heads += vehicle_heads
+        head_colours += [colour] * len(vehicle_heads)
         _stops(ax, vehicle.legs, colour, cruise_alt_m, labelled=problem.n <= LABELS_MAX)
         _number(ax, points, k, colour)
 
+    _draw_arrows(ax, heads, head_colours)
     ax.scatter(
         [0.0], [0.0], marker="*", s=260, color="black", edgecolor="white", linewidth=0.8, zorder=7
     )
@@ -189,20 +196,20 @@ def render_plot(scenario: Scenario, plan: FlightPlan) -> bytes:
     key_legend = legend_ax.legend(
         handles=key, loc="upper left", borderaxespad=0.0, fontsize=8, title="key"
     )
-    # The legends' sizes are known only once laid out: then the legend column is made as wide
-    # as its widest legend, and the key goes just below the vehicles.
-    figure.draw_without_rendering()
-    widest_in = max(
-        legend.get_window_extent().width / figure.dpi for legend in (vehicles_legend, key_legend)
-    )
+    # A legend's size does not depend on where it is placed: measured now, the legend column is
+    # made as wide as its widest legend and the key hangs just below the vehicles, so that the
+    # figure is laid out and drawn once, when saved.
+    vehicles_box = vehicles_legend.get_window_extent()
+    widest_in = max(vehicles_box.width, key_legend.get_window_extent().width) / DPI
     legend_in = widest_in + 0.1
     gridspec = ax.get_gridspec()
     assert gridspec is not None  # made by subplots above
     gridspec.set_width_ratios([map_w_in, legend_in])
     figure.set_size_inches(map_w_in + 0.9 + legend_in, map_h_in + 0.9)
-    figure.draw_without_rendering()
-    box = vehicles_legend.get_window_extent().transformed(legend_ax.transAxes.inverted())
-    key_legend.set_bbox_to_anchor((0.0, box.y0 - 0.03), transform=legend_ax.transAxes)
+    below = ScaledTranslation(
+        0.0, -(vehicles_box.height / DPI + _KEY_GAP_IN), figure.dpi_scale_trans
+    )
+    key_legend.set_bbox_to_anchor((0.0, 1.0), transform=legend_ax.transAxes + below)
 
     buffer = io.BytesIO()
     # No software/version stamp, so that two files differ only where their pictures do.
@@ -239,23 +246,55 @@ def _title(scenario: Scenario, plan: FlightPlan) -> str:
     return f"{first}\n{second}"
 
 
-def _arrows(ax: Axes, points: np.ndarray, colour: str) -> None:
-    # One small arrowhead halfway along each long horizontal leg shows which way it is flown,
-    # which the line alone does not; short legs would only add clutter.
+def _arrows(points: np.ndarray) -> list[tuple[float, float, float]]:
+    """(east, north, heading in radians) of one small arrowhead halfway along each long
+    horizontal leg: it shows which way the leg is flown, which the line alone does not; short
+    legs would only add clutter."""
     span_m = float(np.ptp(points[:, :2], axis=0).max()) if len(points) else 0.0
+    heads = []
     for a, b in itertools.pairwise(points):
         length_m = math.hypot(b[0] - a[0], b[1] - a[1])
         if length_m < max(1.0, 0.08 * span_m):
             continue
-        middle = (a[:2] + b[:2]) / 2
-        tip = middle + (b[:2] - a[:2]) / length_m * min(0.01 * length_m, 1.0)
-        ax.annotate(
-            "",
-            xy=(float(tip[0]), float(tip[1])),
-            xytext=(float(middle[0]), float(middle[1])),
-            arrowprops={"arrowstyle": "-|>", "color": colour, "lw": 0, "mutation_scale": 14},
-            zorder=3,
+        heads.append(
+            (float(a[0] + b[0]) / 2, float(a[1] + b[1]) / 2, math.atan2(b[1] - a[1], b[0] - a[0]))
         )
+    return heads
+
+
+_HEAD_LENGTH_PT = 5.6
+_HEAD_HALF_WIDTH_PT = 2.8
+
+
+def _draw_arrows(ax: Axes, heads: list[tuple[float, float, float]], colours: list[str]) -> None:
+    """Every arrowhead as one collection: triangles sized in points, placed in metres (the map's
+    aspect is equal, so a heading in metres is the heading on the page)."""
+    if not heads:
+        return
+    shape = np.array(
+        [
+            [0.0, 0.0],
+            [-_HEAD_LENGTH_PT, _HEAD_HALF_WIDTH_PT],
+            [-_HEAD_LENGTH_PT, -_HEAD_HALF_WIDTH_PT],
+        ]
+    )
+    triangles = []
+    for _, _, heading in heads:
+        c, s = math.cos(heading), math.sin(heading)
+        triangles.append(shape @ np.array([[c, s], [-s, c]]))
+    # The tip at the leg's middle.
+    ax.add_collection(
+        PolyCollection(
+            triangles,
+            offsets=[(east, north) for east, north, _ in heads],
+            offset_transform=ax.transData,
+            transform=Affine2D().scale(DPI / 72.0),
+            facecolors=colours,
+            edgecolors="none",
+            zorder=3,
+        ),
+        autolim=False,
+    )
 
 
 def _stops(
@@ -345,6 +384,16 @@ def _number(ax: Axes, points: np.ndarray, k: int, colour: str) -> None:
         bbox={"boxstyle": "round,pad=0.2", "facecolor": colour, "edgecolor": "none"},
         zorder=8,
     )
+
+
+def _disks_path(xy: np.ndarray, r: float) -> MplPath:
+    """One path of every sensor's disk of radius ``r``, in metres."""
+    circle = MplPath.circle((0.0, 0.0), r)
+    count = len(xy)
+    vertices = (np.asarray(circle.vertices, dtype=float)[None] + xy[:, None, :2]).reshape(-1, 2)
+    assert circle.codes is not None  # a circle is curves, so it has codes
+    codes = np.tile(circle.codes, count)
+    return MplPath(vertices, codes)
 
 
 def _extent(xy: np.ndarray, r: float) -> tuple[float, float, float, float]:

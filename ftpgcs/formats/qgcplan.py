@@ -18,6 +18,7 @@ from ftpgcs.autopilots import autopilot, by_mav_autopilot
 from ftpgcs.errors import InputError
 from ftpgcs.fence import Fence, FenceCircle, FencePolygon
 from ftpgcs.formats.atomic import write_text
+from ftpgcs.formats.json_text import dumps_indented
 from ftpgcs.mission import (
     POSITIONAL,
     Firmware,
@@ -131,7 +132,7 @@ def plan_document(mission: Mission) -> dict[str, Any]:
 
 
 def qgc_plan_text(mission: Mission) -> str:
-    return json.dumps(plan_document(mission), indent=2, allow_nan=False) + "\n"
+    return dumps_indented(plan_document(mission), 2) + "\n"
 
 
 def write_qgc_plan(path: Path, mission: Mission) -> None:

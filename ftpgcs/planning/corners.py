@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Collection, Sequence
-from dataclasses import replace
 
 from ftpgcs.planning.plan import Leg, LegKind, Point
 
@@ -77,7 +76,7 @@ def cut_corners(
             start = _toward(leg.start, leg.end, cut[i - 1])
         if cut[i] > 0.0:
             end = _toward(leg.end, leg.start, cut[i])
-        out.append(replace(leg, start=start, end=end))
+        out.append(Leg(leg.kind, start, end, leg.hover_s, leg.sensor))  # replace() is slower
         source.append(j)
         if cut[i] > 0.0:
             after = legs[keep[i + 1]]

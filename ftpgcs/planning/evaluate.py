@@ -7,6 +7,8 @@ hovers as written, and the rate C(d) integrated along every leg inside every cyl
 
 from __future__ import annotations
 
+import threading
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -69,30 +71,95 @@ class Evaluation:
         return min(self.vehicle_time_s)
 
 
+@dataclass(frozen=True)
+class _Flown:
+    """One vehicle's legs flown: what evaluate needs to rebuild its share of an Evaluation."""
+
+    time_s: float
+    sensors: NDArray[np.int64]
+    """The sensors it gathers from, and how much from each (its row of ``collected``)."""
+    amounts: FloatArray
+    violations: tuple[str, ...]
+
+
+class _Memo:
+    """A problem's k-d tree, and its vehicles already flown, by (index, legs).
+
+    A vehicle's time, data and violations depend on its own legs alone, and the planners and
+    the mission builder ask again and again about fleets that differ in a few vehicles (each
+    round of fitting stops, each candidate plan): a vehicle flown before is not flown again.
+    """
+
+    _MAX_VEHICLES = 4096  # then forgotten, all at once: a bound on the memory, not a policy
+
+    def __init__(self, problem: Problem) -> None:
+        self.tree = problem.sensor_tree
+        self.flown: dict[tuple[int, tuple[Leg, ...]], _Flown] = {}
+
+    def remember(self, key: tuple[int, tuple[Leg, ...]], flown: _Flown) -> None:
+        if len(self.flown) >= self._MAX_VEHICLES:
+            self.flown.clear()
+        self.flown[key] = flown
+
+
+# By problem (equal problems fly legs alike); a problem no longer used is forgotten with it.
+_MEMOS: weakref.WeakKeyDictionary[Problem, _Memo] = weakref.WeakKeyDictionary()
+_MEMOS_LOCK = threading.Lock()  # the routing runs in threads
+
+
+def _memo(problem: Problem) -> _Memo:
+    with _MEMOS_LOCK:
+        memo = _MEMOS.get(problem)
+        if memo is None:
+            memo = _MEMOS[problem] = _Memo(problem)
+        return memo
+
+
 def evaluate(problem: Problem, fleet_legs: Sequence[Sequence[Leg]] | FlightPlan) -> Evaluation:
     """Fly every vehicle's legs; ``fleet_legs`` is one leg sequence per vehicle, or a plan."""
     if isinstance(fleet_legs, FlightPlan):
         fleet_legs = [v.legs for v in fleet_legs.vehicles]
+    memo = _memo(problem)
+    keys = [(k, tuple(legs)) for k, legs in enumerate(fleet_legs)]
+    known = [memo.flown.get(key) for key in keys]
+    todo = [key for key, one in zip(keys, known, strict=True) if one is None]
+    fresh = dict(zip(todo, _fly(problem, memo.tree, todo), strict=True)) if todo else {}
+    for key, one in fresh.items():
+        memo.remember(key, one)
+    flown = [fresh[key] if one is None else one for key, one in zip(keys, known, strict=True)]
+    collected = np.zeros((len(fleet_legs), problem.n))
+    times: list[float] = []
+    violations: list[str] = []
+    for k, one in enumerate(flown):
+        collected[k, one.sensors] = one.amounts
+        times.append(one.time_s)
+        violations += one.violations
+    return Evaluation(tuple(times), collected, problem.data.copy(), tuple(violations))
+
+
+def _fly(
+    problem: Problem, tree: cKDTree, vehicles: Sequence[tuple[int, tuple[Leg, ...]]]
+) -> list[_Flown]:
+    """Fly these vehicles (index k, legs), all their legs at once."""
     fleet = problem.fleet
     r = problem.disk_radius_m
     h, h0 = fleet.cruise_alt_m, fleet.min_alt_m
     xy = problem.xy_m
-    tree = cKDTree(xy)
-    m = len(fleet_legs)
+    m = len(vehicles)
     collected = np.zeros((m, problem.n))
-    legs = [leg for vehicle_legs in fleet_legs for leg in vehicle_legs]
+    legs = [leg for _, vehicle_legs in vehicles for leg in vehicle_legs]
     durations = [leg.duration_s(fleet) for leg in legs]
     times: list[float] = []
     at = 0
-    for vehicle_legs in fleet_legs:
+    for _, vehicle_legs in vehicles:
         total = 0.0
         for duration in durations[at : at + len(vehicle_legs)]:
             total += duration  # in leg order, as the vehicle flies them
         times.append(total)
         at += len(vehicle_legs)
-    violations = _violations(problem, tree, fleet_legs)
+    violations = _violations(problem, tree, vehicles)
     if legs:
-        vehicle = np.repeat(np.arange(m), [len(v) for v in fleet_legs])
+        vehicle = np.repeat(np.arange(m), [len(v) for _, v in vehicles])
         start = np.array([leg.start for leg in legs], dtype=float)
         end = np.array([leg.end for leg in legs], dtype=float)
         horizontal = np.array([leg.horizontal_m for leg in legs])
@@ -108,25 +175,33 @@ def evaluate(problem: Problem, fleet_legs: Sequence[Sequence[Leg]] | FlightPlan)
             got = pair_data(start[leg], end[leg], seconds, xy[sensor], problem.radio, r, h0, h)
             # Pairs come in leg order, so each sensor's sum adds up as the flights go.
             np.add.at(collected, (vehicle[leg], sensor), got)
-    return Evaluation(tuple(times), collected, problem.data.copy(), tuple(violations))
+    out = []
+    for row, time_s, (k, _) in zip(collected, times, vehicles, strict=True):
+        gathered = np.flatnonzero(row)
+        out.append(_Flown(time_s, gathered, row[gathered], violations.get(k, ())))
+    return out
 
 
-def _violations(problem: Problem, tree: cKDTree, fleet_legs: Sequence[Sequence[Leg]]) -> list[str]:
-    """Moves the model forbids, in flight order."""
+def _violations(
+    problem: Problem, tree: cKDTree, vehicles: Sequence[tuple[int, tuple[Leg, ...]]]
+) -> dict[int, tuple[str, ...]]:
+    """Moves the model forbids, in flight order, by vehicle index k (none: no entry)."""
     fleet = problem.fleet
     h_low = fleet.cruise_alt_m - _ALT_TOL_M
     # Which legs leave the cruise altitude, and so must start inside a disk: one query.
+    legs_of = dict(vehicles)
     low = [
         (k, j)
-        for k, legs in enumerate(fleet_legs)
+        for k, legs in vehicles
         for j, leg in enumerate(legs)
         if leg.kind not in _UNCHECKED and min(leg.start[2], leg.end[2]) < h_low
     ]
-    starts = np.array([fleet_legs[k][j].start[:2] for k, j in low], dtype=float).reshape(-1, 2)
+    starts = np.array([legs_of[k][j].start[:2] for k, j in low], dtype=float).reshape(-1, 2)
     dist = tree.query(starts)[0].tolist() if len(low) else []
     distance = dict(zip(low, dist, strict=True))
-    violations: list[str] = []
-    for k, legs in enumerate(fleet_legs):
+    by_vehicle: dict[int, tuple[str, ...]] = {}
+    for k, legs in vehicles:
+        violations: list[str] = []
         for j, leg in enumerate(legs):
             if leg.kind is LegKind.CORNER:
                 continue  # how a legal corner is flown: diagonal by nature
@@ -141,7 +216,9 @@ def _violations(problem: Problem, tree: cKDTree, fleet_legs: Sequence[Sequence[L
                 violations.append(f"{where} leaves the cruise altitude outside any data area")
             if min(leg.start[2], leg.end[2]) < fleet.min_alt_m - _ALT_TOL_M:
                 violations.append(f"{where} goes below the lowest dive altitude h0")
-    return violations
+        if violations:
+            by_vehicle[k] = tuple(violations)
+    return by_vehicle
 
 
 def _where(k: int, j: int, leg: Leg) -> str:

@@ -9,7 +9,7 @@ sensor they keep the proportions the planner gave them.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -50,8 +50,14 @@ def fit_hovers(
     to hover should a later step (rounding coordinates for a mission) need one. A sensor that
     still lacks data and has no hover is a PlanningError.
     """
+    # Legs built directly, not by dataclasses.replace: a field of 10,000 sensors makes
+    # hundreds of thousands here, and replace costs several times the constructor.
+    hover = LegKind.HOVER
     zeroed = [
-        [replace(leg, hover_s=0.0) if leg.kind is LegKind.HOVER else leg for leg in legs]
+        [
+            Leg(hover, leg.start, leg.end, 0.0, leg.sensor) if leg.kind is hover else leg
+            for leg in legs
+        ]
         for legs in fleet_legs
     ]
     flight = evaluate(problem, zeroed)
@@ -96,7 +102,7 @@ def fit_hovers(
                 hover_s = new_hover.get((k, j), 0.0)
                 if hover_s <= 0.0 and not keep_unneeded:
                     continue  # the flight legs already gather this sensor's data
-                leg = replace(leg, hover_s=hover_s)
+                leg = Leg(leg.kind, leg.start, leg.end, hover_s, leg.sensor)
             kept.append(leg)
         legs_out.append(kept)
     result = evaluate(problem, legs_out)

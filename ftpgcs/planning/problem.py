@@ -240,7 +240,7 @@ class Problem:
         # The paper assumes disjoint data-collection disks; touching (distance exactly 2r) is
         # allowed. A k-d tree keeps this O(n log n) for fields of many thousand sensors.
         limit = 2.0 * self.full_disk_radius_m
-        pairs = cKDTree(self.xy_m).query_pairs(limit * (1 - 1e-12), output_type="ndarray")
+        pairs = self.sensor_tree.query_pairs(limit * (1 - 1e-12), output_type="ndarray")
         if len(pairs):
             d = np.hypot(*(self.xy_m[pairs[:, 0]] - self.xy_m[pairs[:, 1]]).T)
             i, j = pairs[int(np.argmin(d))]
@@ -270,6 +270,12 @@ class Problem:
     def xy_m(self) -> NDArray[np.float64]:
         """Sensor positions as an (n, 2) array of east, north metres."""
         return np.array([(s.east_m, s.north_m) for s in self.sensors], dtype=float)
+
+    @cached_property
+    def sensor_tree(self) -> cKDTree:
+        """A k-d tree of ``xy_m``, built once: the evaluator and the mission builder ask it
+        which sensor is near a point for every leg they fly."""
+        return cKDTree(self.xy_m)
 
     @cached_property
     def data(self) -> NDArray[np.float64]:

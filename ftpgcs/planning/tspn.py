@@ -436,7 +436,7 @@ def best_touching_points(
     rest = ~crosses
     if rest.any():
         out[rest] = _best_on_circle(prev_m[rest], next_m[rest], centres_m[rest], radius[rest])
-    return out
+    return np.asarray(out, dtype=np.float64)
 
 
 def optimise_touching_points(

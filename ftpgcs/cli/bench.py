@@ -1,0 +1,270 @@
+"""`ftpgcs bench ...`: the benchmarks run on demand (paper, compare, make-suite, sitl,
+scale, replan, link)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ftpgcs.errors import InputError
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    b = sub.add_parser("bench", help="benchmarks run on demand")
+    bsub = b.add_subparsers(dest="bench", required=True)
+    bp = bsub.add_parser("paper", help="regenerate the paper's Section VI experiments")
+    bp.add_argument("--fig", type=int, default=7, choices=[7, 8, 9, 10])
+    bp.add_argument("--instances", type=int, default=100)
+    bp.add_argument("--seed", type=int, default=2024)
+    bp.add_argument("--jobs", type=int, default=2)
+    bp.add_argument("--out", default="bench-out")
+    bp.add_argument(
+        "--base",
+        default="centre",
+        choices=["corner", "centre"],
+        help="where the base station sits in the 2000 m field (default: centre)",
+    )
+    bp.set_defaults(func=run_paper)
+    bc = bsub.add_parser(
+        "compare", help="FTPM and the default planner on the benchmark suite, against targets"
+    )
+    bc.add_argument(
+        "--suite",
+        metavar="DIR",
+        help="the scenarios to plan, every *.toml in DIR (default: missions/bench/)",
+    )
+    bc.add_argument(
+        "--algorithms",
+        help="comma-separated, first is the reference (default: ftpm and the default planner)",
+    )
+    bc.add_argument(
+        "--out", default="bench-out/compare", help="where compare.csv and compare.png go"
+    )
+    bc.add_argument(
+        "--position-error",
+        type=float,
+        default=2.5,
+        metavar="M",
+        help="robustness margin of the missions compared (default 2.5; 0: the paper's model)",
+    )
+    bc.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    bc.set_defaults(func=run_compare)
+    bm = bsub.add_parser("make-suite", help="regenerate the seeded suite of bench compare")
+    bm.add_argument("--out", metavar="DIR", help="where to write it (default: missions/bench/)")
+    bm.add_argument("--seed", type=int, help="another suite's seed (default: the committed one)")
+    bm.set_defaults(func=run_make_suite)
+    bs = bsub.add_parser(
+        "sitl", help="fly the SITL fields on ArduPilot / PX4 SITL: flown against expected time"
+    )
+    bs.add_argument("--firmware", default="both", choices=["ardupilot", "px4", "both"])
+    bs.add_argument(
+        "--scenario",
+        action="append",
+        metavar="FILE",
+        help="a field to fly (repeatable; default sitl_tests/data/e2e.toml and transit.toml)",
+    )
+    bs.add_argument("--out", default="bench-sitl", help="run directories and sitl.csv")
+    bs.add_argument("--speedup", type=float, default=5.0, help="SITL time factor (default 5)")
+    bs.add_argument(
+        "--first-instance",
+        type=int,
+        metavar="N",
+        help="SITL instance of vehicle 1 (default: ArduPilot 1, PX4 0, so vehicle K is sysid K)",
+    )
+    bs.set_defaults(func=run_sitl)
+    bsc = bsub.add_parser(
+        "scale",
+        help="planning time and memory on fields of growing size, and the whole ftpgcs plan's "
+        "time (issues 9 and 19's targets)",
+    )
+    bsc.add_argument(
+        "--cases",
+        default="80:9,1000:20,10000:100",
+        help="sensors:copters pairs, comma-separated; N alone means N/100 copters "
+        "(default 80:9,1000:20,10000:100)",
+    )
+    bsc.add_argument(
+        "--algorithm", default=None, help="planner (default: the default of ftpgcs plan)"
+    )
+    bsc.add_argument("--repeats", type=int, default=3, help="runs per case; the median counts")
+    bsc.add_argument("--seed", type=int, default=2024)
+    bsc.add_argument("--out", help="also write scale.csv here")
+    bsc.add_argument(
+        "--no-command",
+        dest="command",
+        action="store_false",
+        help="time the planner only, not the whole ftpgcs plan command beside it",
+    )
+    bsc.set_defaults(func=run_scale)
+    br = bsub.add_parser(
+        "replan", help="how long an in-flight re-plan takes on the simulated fleet (issue 11)"
+    )
+    br.add_argument("--sensors", type=int, default=200, help="field size (default 200)")
+    br.add_argument("--vehicles", type=int, default=10, help="copters (default 10)")
+    br.add_argument("--lose", type=int, default=2, help="the copter lost (default 2)")
+    br.add_argument(
+        "--after", type=float, default=200.0, help="seconds into its flight (default 200)"
+    )
+    br.add_argument("--speedup", type=float, default=5.0, help="simulated time factor (default 5)")
+    br.add_argument("--repeats", type=int, default=3, help="fields, one run each (default 3)")
+    br.add_argument("--seed", type=int, default=2024)
+    br.set_defaults(func=run_replan)
+    bl = bsub.add_parser(
+        "link", help="uploads through lossy, duplicating, reordering links (issue 10's targets)"
+    )
+    bl.add_argument("--rates", default="0,10,20,30,40", help="loss per cent, both ways")
+    bl.add_argument("--repeats", type=int, default=3, help="seeds per rate (default 3)")
+    bl.add_argument("--vehicles", type=int, default=3, help="copters of the plan (default 3)")
+    bl.add_argument("--scenario", help="the field to plan (default: the bundled Fig. 7 field)")
+    bl.add_argument("--out", default="bench-out/link", help="where link.csv goes")
+    bl.set_defaults(func=run_link)
+
+
+def run_paper(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import paper
+
+    def progress(done: int, total: int) -> None:
+        print(f"\r  {done}/{total} points", end="", file=sys.stderr, flush=True)
+
+    csv_path = paper.run(
+        fig=args.fig,
+        instances=args.instances,
+        seed=args.seed,
+        jobs=args.jobs,
+        out_dir=Path(args.out),
+        progress=progress,
+        base=args.base,
+    )
+    print(file=sys.stderr)
+    print(paper.summary(csv_path))
+    print(f"wrote {csv_path} and {csv_path.with_suffix('.png')}")
+    return 0
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import compare
+
+    names = None
+    if args.algorithms is not None:
+        names = [a.strip() for a in args.algorithms.split(",") if a.strip()]
+
+    def progress(done: int, total: int, case: compare.CaseResult) -> None:
+        print(compare.progress_line(done, total, case), file=sys.stderr, flush=True)
+
+    result = compare.run(
+        Path(args.suite) if args.suite else None,
+        Path(args.out),
+        names,
+        position_error_m=args.position_error,
+        jobs=args.jobs,
+        progress=progress,
+    )
+    print(compare.report(result))
+    print(f"wrote {result.csv_path} and {result.png_path}")
+    if result.failures:
+        failed = len(result.failures)
+        print(f"ftpgcs: error: {failed} plan(s) FAILED (listed above)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def run_make_suite(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import suite
+
+    out = Path(args.out) if args.out else suite.default_suite_dir()
+    seed = suite.SUITE_SEED if args.seed is None else args.seed
+    written = suite.make_suite(out, seed=seed)
+    print(f"wrote {len(written)} files to {out}/")
+    return 0
+
+
+def run_sitl(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import sitl
+    from ftpgcs.mission import Firmware
+
+    firmwares = list(Firmware) if args.firmware == "both" else [Firmware(args.firmware)]
+    scenarios = [Path(s) for s in args.scenario] if args.scenario else sitl.default_scenarios()
+    missing = [str(s) for s in scenarios if not s.is_file()]
+    if missing:
+        raise InputError(f"--scenario {', '.join(missing)}: no such file")
+    if not args.speedup > 0:
+        raise InputError(f"--speedup must be > 0, got {args.speedup:g}")
+    out = Path(args.out)
+    rows, csv_path = sitl.run(
+        firmwares,
+        scenarios,
+        out,
+        speedup=args.speedup,
+        first_instance=args.first_instance,
+        echo=lambda line: print(line, flush=True),
+    )
+    print(sitl.format_table(rows))
+    print(f"wrote {csv_path}")
+    failures = sitl.failures(rows)
+    for why in failures:
+        print(f"FAIL: {why}")
+    if failures:
+        return 1
+    print(
+        f"every run exited 0, collected every sensor's data and flew within "
+        f"{sitl.TOLERANCE:.0%} of its expected time"
+    )
+    return 0
+
+
+def run_link(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import link
+
+    rows, csv_path = link.run(
+        Path(args.scenario) if args.scenario else None,
+        Path(args.out),
+        vehicles=args.vehicles,
+        rates=link.parse_rates(args.rates),
+        repeats=args.repeats,
+        progress=lambda line: print(line, file=sys.stderr, flush=True),
+    )
+    print(link.format_table(link.summarise(rows)))
+    print(f"wrote {csv_path}")
+    for why in link.failures(rows):
+        print(f"FAIL: {why}")
+    return 1 if link.failures(rows) else 0
+
+
+def run_replan(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import replan
+    from ftpgcs.bench.scale import Case
+
+    if args.repeats < 1:
+        raise InputError(f"--repeats {args.repeats}: must be >= 1")
+    case = Case(args.sensors, args.vehicles)
+    if not 1 <= args.lose <= case.vehicles or case.vehicles < 2:
+        raise InputError(f"--lose {args.lose}: the fleet has copters 1 to {case.vehicles}")
+    runs = []
+    for k in range(args.repeats):
+        run = replan.run_once(case, args.seed + k, args.lose, args.after, args.speedup)
+        print(f"run {k + 1}/{args.repeats}: {run.seconds} s", file=sys.stderr, flush=True)
+        runs.append(run)
+    print(replan.format_table(case, runs, args.speedup))
+    return 0 if all(r.collected and r.seconds is not None for r in runs) else 1
+
+
+def run_scale(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import scale
+    from ftpgcs.planning.solve import ALGORITHMS
+
+    if args.algorithm is not None and args.algorithm not in ALGORITHMS:
+        known = ", ".join(ALGORITHMS)
+        raise InputError(f"--algorithm: unknown {args.algorithm!r} (known: {known})")
+    rows = scale.run(
+        scale.parse_cases(args.cases),
+        args.algorithm,
+        repeats=args.repeats,
+        seed=args.seed,
+        progress=lambda line: print(line, file=sys.stderr, flush=True),
+        command=args.command,
+    )
+    print(scale.format_table(rows))
+    if args.out:
+        print(f"wrote {scale.write_csv(rows, Path(args.out) / 'scale.csv')}")
+    return 0

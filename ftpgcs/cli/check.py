@@ -1,0 +1,108 @@
+"""`ftpgcs check`: fly mission files in the model and say whether every sensor is collected."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ftpgcs.cli.options import FIRMWARES
+
+if TYPE_CHECKING:
+    from ftpgcs.planning.evaluate import Evaluation
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    c = sub.add_parser(
+        "check", help="fly mission files in the model: does every sensor's data get collected?"
+    )
+    c.add_argument("scenario", help="scenario TOML file the missions were made for")
+    c.add_argument("files", nargs="+", help="vehicle missions (.waypoints or .plan), in order")
+    c.add_argument(
+        "--firmware",
+        choices=FIRMWARES,
+        default=None,
+        help="how to read .waypoints (default ardupilot); .plan files say it themselves",
+    )
+    c.add_argument(
+        "--position-error",
+        type=float,
+        metavar="M",
+        help="metres of position error to allow for (default: the scenario's [autopilot] "
+        "position_error_m, else 2.5; 0 with --acceptance-radius 0 is the paper's model)",
+    )
+    c.add_argument(
+        "--acceptance-radius",
+        type=float,
+        metavar="M",
+        help="metres by which pass-by waypoints are cut (default: the firmware's own)",
+    )
+    c.set_defaults(func=run_check)
+
+
+def run_check(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from ftpgcs.autopilots import autopilot
+    from ftpgcs.formats.mission_files import read_mission_file
+    from ftpgcs.mission import Firmware, fly_missions, robust_check
+    from ftpgcs.planning.flight_time import with_overrides
+    from ftpgcs.scenario import load_scenario
+
+    scenario = load_scenario(Path(args.scenario))
+    firmware = None if args.firmware is None else Firmware(args.firmware)
+    missions = [read_mission_file(Path(f), k, firmware) for k, f in enumerate(args.files, 1)]
+    problem = scenario.problem
+    pilot = autopilot(missions[0].firmware)
+    params = pilot.params(dict(scenario.autopilot))
+    given = {"position_error_m": args.position_error, "acceptance_radius_m": args.acceptance_radius}
+    params = with_overrides(params, {k: v for k, v in given.items() if v is not None})
+    drawn = fly_missions(missions, scenario.frame, problem)
+    result = robust_check(missions, scenario.frame, problem, params)
+    e, a = params.position_error_m, params.acceptance_radius_m
+    print(
+        f"robustness model ({pilot.firmware}): disks shrunk by {e:g} m of position error, "
+        f"pass-by waypoints cut by {a:g} m"
+    )
+    for k, (name, time_s) in enumerate(zip(args.files, drawn.vehicle_time_s, strict=True)):
+        served = int((drawn.collected[k] > 0).sum())
+        print(f"vehicle {k + 1}: {time_s:.1f} s, gathers from {served} sensors  ({name})")
+    for v in drawn.violations:
+        print(f"violation: {v}")
+    short = result.short
+    if short:
+        edge = replace(params, acceptance_radius_m=0.0)
+        corner = replace(params, position_error_m=0.0)
+        edge_only = robust_check(missions, scenario.frame, problem, edge)
+        corner_only = robust_check(missions, scenario.frame, problem, corner)
+    for i in short:
+        sensor = problem.sensors[i]
+        why = _why_short(i, drawn, edge_only, corner_only, e, a)
+        print(f"short: sensor {sensor.id!r} gets {result.fraction[i]:.1%} of its data: {why}")
+    if short or drawn.violations:
+        print(f"the missions do not collect every sensor's data ({len(short)} short)")
+        return 1
+    longest = drawn.max_time_s
+    print(f"all {problem.n} sensors' data collected; longest mission {longest:.1f} s")
+    return 0
+
+
+def _why_short(
+    i: int, drawn: Evaluation, edge: Evaluation, corner: Evaluation, e: float, a: float
+) -> str:
+    """Which part of the robustness model takes sensor i's data away."""
+    if i in drawn.short:
+        return f"only {drawn.fraction[i]:.1%} even as drawn, at the missions' speeds"
+    edge_short = i in edge.short
+    corner_short = i in corner.short
+    if edge_short and not corner_short:
+        return f"the track runs too close to its disk's edge: {e:g} m of position error loses it"
+    if corner_short and not edge_short:
+        return (
+            f"it is collected at a waypoint the copter passes without stopping: cutting that "
+            f"corner by {a:g} m loses it (a hover there would make it a stop)"
+        )
+    return (
+        f"near its disk's edge and at a pass-by waypoint: {e:g} m of position error and "
+        f"{a:g} m corner cuts together lose it"
+    )

@@ -1,0 +1,152 @@
+"""`ftpgcs plan`: plan a scenario, write the plan and every mission, and upload if asked."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ftpgcs.cli.options import (
+    ALGORITHM_NAMES,
+    DEFAULT_ALGORITHM,
+    FIRMWARES,
+    link_options,
+    replan_options,
+)
+from ftpgcs.errors import InputError
+
+if TYPE_CHECKING:
+    from ftpgcs.planning.plan import FlightPlan
+    from ftpgcs.planning.problem import Problem
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("plan", help="plan a scenario; write the plan and every vehicle's mission")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="directory for plan.json, vehicle-K.waypoints/.plan, plan.geojson, plan.png",
+    )
+    p.add_argument("--algorithm", default=DEFAULT_ALGORITHM, choices=ALGORITHM_NAMES)
+    p.add_argument("--firmware", default="ardupilot", choices=FIRMWARES)
+    link_options(
+        p,
+        "--upload",
+        "upload each vehicle's mission (pymavlink URL: udpin:HOST:PORT, "
+        "udpout:HOST:PORT, tcp:HOST:PORT, serial:/dev/X:BAUD); once per vehicle in "
+        "order, or once for a link carrying them all",
+    )
+    p.add_argument(
+        "--watch",
+        action="store_true",
+        help="after --start, show the fleet's progress until it has landed",
+    )
+    p.add_argument("--log", help="with --watch: log directory (default: OUT/flight-TIME)")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        help="with --watch: give up after S seconds (default: 2 x longest mission + 300)",
+    )
+    replan_options(p)
+    p.set_defaults(func=run_plan)
+
+
+def plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
+    """The plan as the user reads it: one line per vehicle, then the bound and the notes."""
+    from ftpgcs.planning.plan import LegKind
+
+    fleet = problem.fleet
+    lines = [
+        f"scenario {name}: {problem.n} sensors, {len(plan.vehicles)} vehicles, "
+        f"algorithm {plan.algorithm}",
+        f"{'vehicle':>7}  {'time_s':>9}  {'sensors':>7}  {'hover_s':>8}  {'distance_m':>10}",
+    ]
+    for k, v in enumerate(plan.vehicles, start=1):
+        served = {leg.sensor for leg in v.legs if leg.sensor is not None}
+        hover = sum(leg.hover_s for leg in v.legs if leg.kind is LegKind.HOVER)
+        dist = sum(leg.horizontal_m for leg in v.legs)
+        lines.append(
+            f"{k:>7}  {v.predicted_time_s:>9.1f}  {len(served):>7}  {hover:>8.1f}  {dist:>10.0f}"
+        )
+    ratio = plan.max_time_s / plan.lower_bound_s if plan.lower_bound_s > 0 else float("nan")
+    lines.append(
+        f"longest mission {plan.max_time_s:.1f} s, shortest {plan.min_time_s:.1f} s, "
+        f"lower bound {plan.lower_bound_s:.1f} s (longest / bound = {ratio:.3f}); "
+        f"times at v_f {fleet.horizontal_speed_m_s:g} m/s, v_h {fleet.vertical_speed_m_s:g} m/s, "
+        "take-off and landing included"
+    )
+    grounded = sum(1 for v in plan.vehicles if not v.legs)
+    if grounded:
+        from ftpgcs.planning.bounds import reach_bound_s
+
+        # The plan is made in the shrunk disks: so is the round trip that may bind.
+        planned = problem.with_position_error(plan.position_error_m)
+        binds = plan.max_time_s <= 1.01 * reach_bound_s(planned)
+        why = (
+            "the farthest sensor's round trip sets the time"
+            if binds
+            else "flying them would not shorten the longest mission"
+        )
+        copters = "copters are" if grounded > 1 else "copter is"
+        lines.append(f"{grounded} {copters} not needed: {why}")
+    lines.extend(f"note: {note}" for note in plan.notes)
+    return "\n".join(lines)
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    from ftpgcs.console import StageBar
+    from ftpgcs.formats.bundle import write_outputs
+    from ftpgcs.limits import check_limits, replanner
+    from ftpgcs.mission import Firmware, planning_problem, scenario_missions
+    from ftpgcs.planning.progress import reporting
+    from ftpgcs.planning.solve import plan
+    from ftpgcs.scenario import load_scenario
+
+    scenario = load_scenario(Path(args.scenario))
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory")
+    firmware = Firmware(args.firmware)
+    # Large fields take seconds to minutes: a bar on stderr (a quick plan shows none).
+    with StageBar(sys.stderr) as bar, reporting(bar.update):
+        result = plan(planning_problem(scenario, firmware), args.algorithm)
+    missions = scenario_missions(scenario, result, firmware)
+    check_limits(scenario, missions, replanner(scenario, firmware, args.algorithm))
+    written = write_outputs(out, scenario, result, missions)
+    print(plan_table(result, scenario.problem, scenario.name))
+    times = ", ".join(f"{t:.1f}" for t in missions.mission_time_s)
+    expected = ", ".join(f"{t:.1f}" for t in missions.expected_time_s)
+    print(f"{args.firmware} missions as written (hovers rounded as stored): {times} s")
+    margin = missions.params
+    print(
+        f"robust to {margin.position_error_m:g} m of position error and corners cut by "
+        f"{margin.acceptance_radius_m:g} m: every sensor's data collected"
+    )
+    print(
+        f"expected flight times (as {args.firmware} flies them: corners, stops, its take-off "
+        "and landing): "
+        f"{expected} s"
+    )
+    print(f"wrote {len(written)} files to {out}/: " + " ".join(p.name for p in written))
+    if not args.upload:
+        if args.start or args.watch:
+            raise InputError("--start and --watch need --upload")
+        if args.enforce_fence:
+            raise InputError("--enforce-fence acts on the upload: give --upload too")
+        return 0
+    if args.watch and not args.start:
+        raise InputError("--watch follows the flight: give --start too (or use ftpgcs monitor)")
+    if args.replan and not args.watch:
+        raise InputError("--replan acts on what --watch sees: give --start --watch too")
+    if args.watch:  # the logs' directory, before anything is uploaded or armed
+        from ftpgcs.telemetry.logs import check_log_dir, log_bytes_needed
+
+        needed = log_bytes_needed(len(missions.missions), max(missions.expected_time_s, default=0))
+        check_log_dir(Path(args.log) if args.log else out, needed)
+    from ftpgcs.cli.upload import upload_missions
+
+    return upload_missions(
+        args, list(missions.missions), firmware, scenario.problem.fleet.cruise_alt_m, plan_dir=out
+    )
