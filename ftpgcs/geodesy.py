@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import overload
 
@@ -188,6 +189,30 @@ class LocalFrame:
             self._points[key] = point  # type: ignore[index, assignment]
             return point
         return self._to_local(lat_deg, lon_deg, alt)
+
+    def field_points_to_local(
+        self, lat_lon_deg: Sequence[tuple[float, float]]
+    ) -> list[tuple[float, float, float]]:
+        """``to_local(lat, lon)`` of each point (on the field, at the base's altitude), to the
+        last bit, and remembered as it remembers them; the geodetic step is made once for all.
+
+        A mission's thousands of waypoints converted one call each spent most of their time in
+        the per-call cost of PROJ. Only that step is batched: the rotation stays one point at
+        a time, because NumPy sums an array's rows in another order than a single point's.
+        """
+        alt = self.alt_amsl_m
+        known = self._points
+        todo = [p for p in dict.fromkeys(lat_lon_deg) if (p[0], p[1], alt) not in known]
+        if todo:
+            lat, lon = np.array(todo, dtype=float).reshape(-1, 2).T
+            xs, ys, zs = self._transformer.transform(lon, lat, np.full(len(todo), alt))
+            for point, x, y, z in zip(todo, xs.tolist(), ys.tolist(), zs.tolist(), strict=True):
+                ecef = np.array([x, y, z]) - self._origin_ecef_m
+                east, north, up = np.einsum("ij,j...->i...", self._rotation, ecef)
+                if len(known) >= _POINTS_KEPT:
+                    known.clear()
+                known[(point[0], point[1], alt)] = (float(east), float(north), float(up))
+        return [self.to_local(lat, lon) for lat, lon in lat_lon_deg]
 
     def _to_local(
         self, lat_deg: ArrayLike, lon_deg: ArrayLike, alt: ArrayLike

@@ -177,7 +177,15 @@ def _items_for(
 
 def _numbered(items: Sequence[MissionItem], home: MissionItem | None) -> tuple[MissionItem, ...]:
     out = [] if home is None else [replace(home, seq=0)]
-    out += [replace(item, seq=len(out) + k, current=0) for k, item in enumerate(items)]
+    first = len(out)
+    # Items already in their place are kept as they are (a copy each was a tenth of a second
+    # on a 100-copter fleet).
+    out += [
+        item
+        if item.seq == first + k and item.current == 0
+        else replace(item, seq=first + k, current=0)
+        for k, item in enumerate(items)
+    ]
     return tuple(out)
 
 
@@ -313,8 +321,16 @@ def build_missions(
         ids = ", ".join(problem.sensors[i].id for i in robust_result.short)
         raise PlanningError(f"the {firmware} missions as written miss data of: {ids}")
     result = evaluate(problem.with_position_error(0.0), final)
+    sensor_ids = [s.id for s in problem.sensors]
     expected = tuple(
-        expected_time_s(legs, params, fleet.horizontal_speed_m_s, fleet.vertical_speed_m_s)
+        expected_time_s(
+            legs,
+            params,
+            fleet.horizontal_speed_m_s,
+            fleet.vertical_speed_m_s,
+            problem.wind,
+            sensor_ids,
+        )
         for legs in final
     )
     return FleetMissions(tuple(missions), result, expected, robust_result, params)
@@ -421,16 +437,16 @@ def mission_legs(
     pilot = autopilot(mission.firmware)
     r = problem.disk_radius_m
     tree = problem.sensor_tree
-    legs: list[Leg] = []
+    rows: list[tuple[LegKind, Point, Point, float]] = []  # the legs, without their sensor
     owner: list[int] = []
     vf, vh = problem.fleet.horizontal_speed_m_s, problem.fleet.vertical_speed_m_s
     seen_speed: dict[int, float] = {}
     here: Point = (0.0, 0.0, 0.0) if start is None else start
     flying = start is not None and start[2] > 0.0
 
-    def sensor_at(p: Point) -> int | None:
-        dist, i = tree.query(p[:2])
-        return int(i) if dist <= r + 1e-6 else None
+    # Legs that serve the sensor under them: looked up in one query once the items are
+    # flown (a query per leg was most of the time here on big fleets).
+    served_at: list[int] = []
 
     def go(index: int, target: Point, climb_kind: LegKind | None = None) -> None:
         nonlocal here
@@ -447,15 +463,29 @@ def mission_legs(
             kind = LegKind.RETURN
         else:
             kind = LegKind.TRANSIT
-        sensor = sensor_at(target) if kind in (LegKind.DIVE, LegKind.CLIMB) else None
-        legs.append(Leg(kind, here, target, sensor=sensor))
+        if kind in (LegKind.DIVE, LegKind.CLIMB):
+            served_at.append(len(rows))
+        rows.append((kind, here, target, 0.0))
         owner.append(index)
         here = target
 
+    # Every position converted in one go (the same numbers as one at a time, sooner).
+    positional = [
+        index
+        for index, item in enumerate(mission.items)
+        if not item.is_home and item.command in POSITIONAL
+    ]
+    on_field = frame.field_points_to_local(
+        [(mission.items[i].lat_deg, mission.items[i].lon_deg) for i in positional]
+    )
+    local = dict(zip(positional, on_field, strict=True))
     for index, item in enumerate(mission.items):
         if item.is_home:
             continue
-        item = replace(pilot.stored(item), x=item.x, y=item.y)
+        stored = pilot.stored(item)
+        if (stored.x, stored.y) != (item.x, item.y):
+            stored = replace(stored, x=item.x, y=item.y)
+        item = stored
         command = item.command
         if command == MavCmd.DO_CHANGE_SPEED:
             kind, speed = int(item.param1), float(item.param2)
@@ -485,7 +515,8 @@ def mission_legs(
             go(index, (0.0, 0.0, 0.0), LegKind.LAND)
             flying = False
             continue
-        east, north, _ = frame.to_local(item.lat_deg, item.lon_deg)
+        known = local.get(index)
+        east, north, _ = known if known else frame.to_local(item.lat_deg, item.lon_deg)
         up = float(item.z)
         if item.frame in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT):
             up -= mission.home_alt_amsl_m
@@ -501,9 +532,17 @@ def mission_legs(
         else:
             go(index, target)
             if command == MavCmd.NAV_LOITER_TIME or item.param1 > 0:
-                sensor = sensor_at(target)
-                legs.append(Leg(LegKind.HOVER, target, target, float(item.param1), sensor))
+                served_at.append(len(rows))
+                rows.append((LegKind.HOVER, target, target, float(item.param1)))
                 owner.append(index)
+    sensors: list[int | None] = [None] * len(rows)
+    if served_at:
+        ends = np.array([rows[j][2][:2] for j in served_at], dtype=float)
+        dist, nearest = tree.query(ends)
+        for j, d, i in zip(served_at, dist.tolist(), nearest.tolist(), strict=True):
+            if d <= r + 1e-6:
+                sensors[j] = int(i)
+    legs = [Leg(*row, sensor) for row, sensor in zip(rows, sensors, strict=True)]
     return MissionFlight(legs, owner, vf, vh)
 
 

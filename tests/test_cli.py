@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -95,6 +96,22 @@ def test_plan_writes_every_vehicles_mission_files(tmp_path: Path, capsys) -> Non
     )
 
 
+def test_plan_whose_picture_fails_says_so_and_writes_nothing(
+    tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from ftpgcs.formats import plot
+
+    def broken(scenario: object, plan: object) -> bytes:
+        raise MemoryError("out of memory")
+
+    monkeypatch.setattr(plot, "render_plot", broken)  # the drawing child inherits it
+    out = tmp_path / "out"
+    assert main(["plan", str(DATA / "small.toml"), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "ftpgcs: error: plan.png and plan.geojson could not be made: MemoryError" in err
+    assert not out.exists()  # no file at all, not the missions without their picture
+
+
 def test_check_says_whether_mission_files_collect_everything(tmp_path: Path, capsys) -> None:
     main(["plan", str(DATA / "small.toml"), "--out", str(tmp_path)])
     capsys.readouterr()
@@ -128,7 +145,11 @@ def test_plan_loads_neither_the_link_nor_the_watcher_nor_the_simulator(tmp_path:
     loaded = done.stdout.splitlines()[-1].split()
     banned = ("pymavlink", "mavsdk", "grpc", "ftpgcs.link", "ftpgcs.telemetry", "ftpgcs.sim")
     assert [m for m in loaded if m.startswith((*banned, "ftpgcs.bench"))] == []
-    assert "ftpgcs.formats.plot" in loaded  # and it did draw
+    # and it did draw, in a process of its own: what the user gets is the picture.
+    png = (tmp_path / "plan.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and png[12:16] == b"IHDR"
+    width, height = struct.unpack(">II", png[16:24])
+    assert 800 <= width <= 2000 and 400 <= height <= 1400
 
 
 def test_help_loads_no_numerical_or_link_library() -> None:

@@ -15,9 +15,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ftpgcs.formats import atomic
-from ftpgcs.formats.geojson import DISK_VERTICES, plan_geojson, write_geojson
+from ftpgcs.errors import FtpgcsError
+from ftpgcs.formats import atomic, plot
+from ftpgcs.formats.geojson import DISK_VERTICES, geojson_text, plan_geojson, write_geojson
+from ftpgcs.formats.plan_files import PlanFilesProcess, plan_only_files
 from ftpgcs.formats.plot import render_plot, track_points, vehicle_colour, write_plot
+from ftpgcs.formats.tracks import PALETTE
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, VehiclePlan
 from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import Scenario, load_scenario
@@ -257,6 +260,19 @@ def test_vehicle_colours_are_distinct_hex_and_start_with_tab10() -> None:
         vehicle_colour(6, 5)
 
 
+def test_the_written_out_palette_is_matplotlibs() -> None:
+    # formats/tracks.py spells the colours out so that the GeoJSON needs no plotting library.
+    from matplotlib import colormaps
+    from matplotlib.colors import to_hex
+
+    expected = []
+    for name, group in (("tab20", 2), ("tab20b", 4), ("tab20c", 4)):
+        table = [to_hex(c) for c in colormaps[name](np.arange(20))]
+        for shade in range(group):
+            expected.extend(table[shade::group])
+    assert list(PALETTE) == expected
+
+
 def test_write_geojson_writes_what_plan_geojson_returns(
     small: tuple[Scenario, FlightPlan], tmp_path: Path
 ) -> None:
@@ -343,3 +359,76 @@ def test_a_failed_write_keeps_the_old_file(
         writer(path, scenario, flight)
     assert path.read_bytes() == b"old"
     assert os.listdir(tmp_path) == ["plan.out"]
+
+
+# --- made in a child process -------------------------------------------------------------------
+
+
+def _forks(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """The pids os.fork returns from now on (the children this test starts)."""
+    pids: list[int] = []
+    fork = os.fork
+
+    def recording_fork() -> int:
+        pid = fork()
+        if pid:
+            pids.append(pid)
+        return pid
+
+    monkeypatch.setattr(os, "fork", recording_fork)
+    return pids
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_the_child_makes_the_same_files_as_this_process(
+    fig7: tuple[Scenario, FlightPlan], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scenario, flight = fig7
+    pids = _forks(monkeypatch)
+    with PlanFilesProcess() as child:
+        child.send(scenario, flight)
+        files = child.files()
+    assert len(pids) == 1 and _gone(pids[0])  # it ran, and it has been waited for
+    assert files == plan_only_files(scenario, flight)
+    assert files["plan.geojson"] == geojson_text(scenario, flight).encode("utf-8")
+    assert _png_size(files["plan.png"]) == _png_size(render_plot(scenario, flight))
+
+
+def test_a_failure_in_the_child_is_raised_in_the_parent(
+    small: tuple[Scenario, FlightPlan], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken(scenario: Scenario, plan: FlightPlan) -> bytes:
+        raise RuntimeError("no ink")
+
+    monkeypatch.setattr(plot, "render_plot", broken)  # the forked child inherits it
+    with PlanFilesProcess() as child:
+        child.send(*small)
+        with pytest.raises(
+            FtpgcsError, match=re.escape("plan.geojson could not be made: RuntimeError: no ink")
+        ):
+            child.files()
+
+
+def test_a_child_never_sent_a_plan_is_stopped_and_waited_for(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    pids = _forks(monkeypatch)
+    with pytest.raises(KeyError), PlanFilesProcess():
+        raise KeyError("the command failed before it had a plan")
+    assert len(pids) == 1 and _gone(pids[0])
+
+
+def test_without_fork_the_files_are_made_here(
+    small: tuple[Scenario, FlightPlan], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delattr(os, "fork")
+    with PlanFilesProcess() as child:
+        child.send(*small)
+        assert child.files() == plan_only_files(*small)

@@ -281,3 +281,19 @@ def test_mission_files_are_golden(small: Scenario) -> None:
                 f"{golden.name} differs; if the change is intended, regenerate with "
                 "python -m tests.make_golden"
             )
+
+
+def test_positions_converted_together_are_those_converted_one_by_one() -> None:
+    # mission_legs converts a mission's waypoints in one go: the legs, hovers and times it
+    # gives must be the ones the conversion of each point alone would give, to the last bit.
+    from ftpgcs.geodesy import LocalFrame
+
+    rng = np.random.default_rng(7)
+    lat = np.round((-35.36 + rng.uniform(-0.05, 0.05, 500)) * 1e7) / 1e7
+    lon = np.round((149.16 + rng.uniform(-0.05, 0.05, 500)) * 1e7) / 1e7
+    points = list(zip(lat.tolist(), lon.tolist(), strict=True))
+    points.append(points[3])  # a point twice, as a hover after its waypoint
+    together = LocalFrame(-35.363262, 149.165237, 584.0).field_points_to_local(points)
+    alone = LocalFrame(-35.363262, 149.165237, 584.0)
+    assert together == [alone.to_local(p[0], p[1]) for p in points]
+    assert all(type(c) is float for point in together for c in point)

@@ -98,23 +98,28 @@ def plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
 def run_plan(args: argparse.Namespace) -> int:
     from ftpgcs.console import StageBar
     from ftpgcs.formats.bundle import write_outputs
+    from ftpgcs.formats.plan_files import PlanFilesProcess
     from ftpgcs.limits import check_limits, replanner
     from ftpgcs.mission import Firmware, planning_problem, scenario_missions
     from ftpgcs.planning.progress import reporting
     from ftpgcs.planning.solve import plan
     from ftpgcs.scenario import load_scenario
 
-    scenario = load_scenario(Path(args.scenario))
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
-    firmware = Firmware(args.firmware)
-    # Large fields take seconds to minutes: a bar on stderr (a quick plan shows none).
-    with StageBar(sys.stderr) as bar, reporting(bar.update):
-        result = plan(planning_problem(scenario, firmware), args.algorithm)
-    missions = scenario_missions(scenario, result, firmware)
-    check_limits(scenario, missions, replanner(scenario, firmware, args.algorithm))
-    written = write_outputs(out, scenario, result, missions)
+    # plan.png and plan.geojson are made by a child forked now, before any thread starts: it
+    # loads the plotting library while this process plans, and draws while it makes the missions.
+    with PlanFilesProcess() as plan_files:
+        scenario = load_scenario(Path(args.scenario))
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise InputError(f"--out {out}: exists and is not a directory")
+        firmware = Firmware(args.firmware)
+        # Large fields take seconds to minutes: a bar on stderr (a quick plan shows none).
+        with StageBar(sys.stderr) as bar, reporting(bar.update):
+            result = plan(planning_problem(scenario, firmware), args.algorithm)
+        plan_files.send(scenario, result)
+        missions = scenario_missions(scenario, result, firmware)
+        check_limits(scenario, missions, replanner(scenario, firmware, args.algorithm))
+        written = write_outputs(out, scenario, result, missions, plan_files.files)
     print(plan_table(result, scenario.problem, scenario.name))
     times = ", ".join(f"{t:.1f}" for t in missions.mission_time_s)
     expected = ", ".join(f"{t:.1f}" for t in missions.expected_time_s)

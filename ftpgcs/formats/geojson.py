@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ftpgcs.formats.atomic import write_text
-from ftpgcs.formats.plot import track_points, vehicle_colour
+from ftpgcs.formats.tracks import track_points, vehicle_colour
 from ftpgcs.planning.plan import FlightPlan, LegKind, Point
 from ftpgcs.scenario import Scenario
 
@@ -102,6 +102,11 @@ def plan_geojson(scenario: Scenario, plan: FlightPlan) -> dict[str, Any]:
         },
         "features": features,
     }
+
+
+def geojson_text(scenario: Scenario, plan: FlightPlan) -> str:
+    """plan.geojson's text as ``ftpgcs plan`` writes it: plan_geojson on one line."""
+    return json.dumps(plan_geojson(scenario, plan), allow_nan=False) + "\n"
 
 
 def write_geojson(path: str | os.PathLike[str], scenario: Scenario, plan: FlightPlan) -> None:

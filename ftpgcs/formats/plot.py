@@ -9,11 +9,9 @@ import os
 from pathlib import Path
 
 import numpy as np
-from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PolyCollection
-from matplotlib.colors import to_hex
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, PathPatch
@@ -22,8 +20,13 @@ from matplotlib.patheffects import withStroke
 from matplotlib.transforms import Affine2D, ScaledTranslation
 
 from ftpgcs.formats.atomic import write_bytes
+from ftpgcs.formats.tracks import track_points, vehicle_colour
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point
 from ftpgcs.scenario import Scenario
+
+# track_points and vehicle_colour live in formats/tracks.py (no plotting library there); named
+# here too for the report's picture, which draws with the same colours.
+__all__ = ["DPI", "LABELS_MAX", "render_plot", "track_points", "vehicle_colour", "write_plot"]
 
 DPI = 100
 _MAP_IN = 7.5  # the map's longer side in inches; the legends go beside it
@@ -31,54 +34,6 @@ _LEGEND_ROWS = 16  # vehicles per legend column, so 30 vehicles still fit beside
 _DISK_FACE = "#e3eef8"
 _DISK_EDGE = "#9dbbd9"
 _KEY_GAP_IN = 0.2  # between the vehicles' legend and the key below it
-
-
-def _palette() -> list[str]:
-    # tab20's dark shades are exactly tab10, so small fleets get tab10 and adjacent vehicles
-    # never share a hue; the light shades and then tab20b/tab20c (by shade) follow for big
-    # fleets. A vehicle keeps its colour whatever the fleet size.
-    colours: list[str] = []
-    for name, group in (("tab20", 2), ("tab20b", 4), ("tab20c", 4)):
-        table = [to_hex(c) for c in colormaps[name](np.arange(20))]
-        for shade in range(group):
-            colours.extend(table[shade::group])
-    return colours
-
-
-_PALETTE = _palette()
-
-
-def vehicle_colour(k: int, m: int) -> str:
-    """The "#rrggbb" colour of vehicle k (1-based) of m, the same in plan.png and the GeoJSON.
-
-    >>> vehicle_colour(1, 5), vehicle_colour(2, 5), vehicle_colour(11, 30)
-    ('#1f77b4', '#ff7f0e', '#aec7e8')
-    """
-    if not 1 <= k <= m:
-        raise ValueError(f"vehicle must be in [1, {m}], got {k}")
-    # Beyond 60 vehicles colours repeat; the track labels still tell them apart.
-    return _PALETTE[(k - 1) % len(_PALETTE)]
-
-
-def track_points(legs: tuple[Leg, ...] | list[Leg]) -> list[Point]:
-    """The points a vehicle flies through, in order: hovers add nothing, repeats are dropped.
-
-    Vertical legs (take-off, dive, climb, land) stay as two points with the same east/north.
-
-    >>> from ftpgcs.planning.plan import Leg, LegKind
-    >>> track_points([Leg(LegKind.TAKEOFF, (0, 0, 0), (0, 0, 60)),
-    ...               Leg(LegKind.HOVER, (0, 0, 60), (0, 0, 60), hover_s=3.0),
-    ...               Leg(LegKind.TRANSIT, (0, 0, 60), (5, 0, 60))])
-    [(0, 0, 0), (0, 0, 60), (5, 0, 60)]
-    """
-    points: list[Point] = []
-    for leg in legs:
-        if leg.kind is LegKind.HOVER:
-            continue
-        for point in (leg.start, leg.end):
-            if not points or points[-1] != point:
-                points.append(point)
-    return points
 
 
 LABELS_MAX = 300
