@@ -20,8 +20,20 @@ from ftpgcs.errors import ScenarioError
 from ftpgcs.geodesy import LocalFrame, check_origin
 from ftpgcs.planning.flight_time import OVERRIDABLE, AutopilotParams, with_overrides
 from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
+from ftpgcs.planning.wind import STILL_AIR, Wind
 
-_TOP_KEYS = ("name", "base", "radio", "fleet", "autopilot", "limits", "sensors", "sensors_file")
+_TOP_KEYS = (
+    "name",
+    "base",
+    "radio",
+    "fleet",
+    "autopilot",
+    "limits",
+    "wind",
+    "sensors",
+    "sensors_file",
+)
+_WIND_KEYS = ("speed_m_s", "from_deg", "gust_m_s")
 _LIMIT_KEYS = ("max_flight_time_s", "max_distance_m", "max_alt_m", "fence_polygon")
 _BASE_KEYS = ("lat", "lon", "alt_amsl_m")
 _RADIO_KEYS = ("range_m", "bandwidth", "ref_snr_db", "path_loss_exponent")
@@ -88,6 +100,12 @@ class Scenario:
     take-off and landing speeds) for the expected flight time; see planning/flight_time.py."""
     limits: Limits = field(default_factory=Limits)
 
+    @property
+    def wind(self) -> Wind:
+        """Optional [wind]: what the plan and its expected times are made for (still air
+        without one); kept on the problem, which every planner and time model reads."""
+        return self.problem.wind
+
 
 MAX_FIELD_RADIUS_M = 100_000.0
 """How far from the base a sensor may be."""
@@ -141,10 +159,11 @@ def _load(path: Path) -> Scenario:
     )
     fleet = Fleet(vehicles, *speeds_and_altitudes)
 
+    wind = _wind(doc)
     entries, sensors_source = _sensor_entries(doc, path.parent)
     sensors = _sensors(entries, frame)
     try:
-        problem = Problem(radio, fleet, sensors)
+        problem = Problem(radio, fleet, sensors, wind=wind)
     except ScenarioError as error:
         # Duplicate ids, overlapping disks or no sensors at all are fixed in the sensors file.
         if sensors_source is not None and (error.sensor is not None or error.field == "sensors"):
@@ -198,6 +217,24 @@ def _fence(value: object, base: Base) -> tuple[tuple[float, float], ...]:
     if not polygon.contains(Point(base.lon_deg, base.lat_deg)):
         raise ScenarioError("the base is outside the fence", field=where)
     return tuple(corners)
+
+
+def _wind(doc: Mapping[str, object]) -> Wind:
+    if "wind" not in doc:
+        return STILL_AIR
+    table = _table(doc, "wind")
+    _check_keys(table, _WIND_KEYS, "wind.")
+    speed = _number(_required(table, "speed_m_s", "wind."), "wind.speed_m_s")
+    # Still air needs no direction; any other wind does (a forecast always gives one).
+    direction = table.get("from_deg", 0.0) if speed == 0 else _required(table, "from_deg", "wind.")
+    gust = table.get("gust_m_s")
+    wind = Wind(
+        speed,
+        _number(direction, "wind.from_deg"),
+        None if gust is None else _number(gust, "wind.gust_m_s"),
+    )
+    # speed 0 with no gust is still air, whatever direction is written: the same plan and files.
+    return STILL_AIR if wind.calm and wind.gust_m_s is None else wind
 
 
 # Any valid parameters: the overrides are checked by putting them in place.
@@ -588,6 +625,13 @@ def scenario_toml(scenario: Scenario) -> str:
     if scenario.autopilot:
         lines += ["", "[autopilot]"]
         lines += [f"{key} = {float(value)!r}" for key, value in scenario.autopilot.items()]
+    wind = scenario.wind
+    if wind != STILL_AIR:
+        # Still air is written as no [wind] at all: the plan directory is today's to the byte.
+        lines += ["", "[wind]", f"speed_m_s = {float(wind.speed_m_s)!r}"]
+        lines.append(f"from_deg = {float(wind.from_deg)!r}")
+        if wind.gust_m_s is not None:
+            lines.append(f"gust_m_s = {float(wind.gust_m_s)!r}")
     limits = scenario.limits
     if limits.any:
         lines += ["", "[limits]"]

@@ -13,6 +13,7 @@ from dataclasses import replace
 import pytest
 
 from ftpgcs.autopilots import autopilot, mode_name
+from ftpgcs.errors import ScenarioError
 from ftpgcs.items import Firmware, MissionItem
 
 NAN = math.nan
@@ -124,3 +125,30 @@ def test_start_sequences_and_modes() -> None:
 def test_only_px4_gets_the_acceptance_radius_in_its_waypoints() -> None:
     assert autopilot("px4").waypoint_param2(2.0) == 2.0
     assert autopilot("ardupilot").waypoint_param2(2.0) == 0.0  # WPNAV_RADIUS decides
+
+
+def test_each_firmware_has_an_airspeed_cap_a_scenario_may_set() -> None:
+    # ArduCopter: what SITL flew, kept in tests/data/sitl_flights/wind/: in still air at 12 m/s
+    # commanded, every leg is capped at the same airspeed it holds head-on into a wind; PX4:
+    # MPC_TILTMAX_AIR 45 degrees against SIH's linear drag (SIH_KDV 1 N/(m/s), SIH_MASS 1 kg),
+    # under MPC_XY_VEL_MAX 12 m/s (SIH has no wind to fly in).
+    import csv
+    import statistics
+    from pathlib import Path
+
+    kept = Path(__file__).parent / "data" / "sitl_flights" / "wind" / "wind_legs.csv"
+    with kept.open(newline="") as file:
+        capped = [
+            float(row["steady_ground_m_s"])
+            for row in csv.DictReader(file)
+            if row["kind"] == "leg"
+            and float(row["wind_m_s"]) == 0
+            and float(row["commanded_m_s"]) == 12
+        ]
+    assert len(capped) >= 8
+    flown = statistics.median(capped)
+    assert autopilot("ardupilot").defaults.max_airspeed_m_s == pytest.approx(flown, abs=0.1)
+    assert autopilot("px4").defaults.max_airspeed_m_s == pytest.approx(9.81, abs=0.01)
+    assert autopilot("px4").params({"max_airspeed_m_s": 15.0}).max_airspeed_m_s == 15.0
+    with pytest.raises(ScenarioError, match=r"autopilot\.max_airspeed_m_s: must be > 0"):
+        autopilot("ardupilot").params({"max_airspeed_m_s": 0.0})

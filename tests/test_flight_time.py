@@ -119,3 +119,62 @@ def test_a_scenario_may_override_the_autopilot_defaults(tmp_path: Path) -> None:
     path.write_text(head + "[autopilot]\nland_speed_m_s = -1.0\n\n[[sensors]]" + tail)
     with pytest.raises(ScenarioError, match=r"autopilot\.land_speed_m_s"):
         load_scenario(path)
+
+
+def _with_wind(tmp_path: Path, table: str, autopilot_table: str = "") -> Path:
+    text = (DATA / "small.toml").read_text()
+    head, tail = text.split("[[sensors]]", 1)
+    path = tmp_path / "windy.toml"
+    path.write_text(head + autopilot_table + f"[wind]\n{table}\n\n[[sensors]]" + tail)
+    return path
+
+
+def test_a_still_wind_leaves_the_golden_missions_and_their_times(tmp_path: Path) -> None:
+    from ftpgcs.formats.qgcplan import qgc_plan_text
+    from ftpgcs.formats.waypoints import waypoints_text
+
+    today = load_scenario(DATA / "small.toml")
+    still = load_scenario(_with_wind(tmp_path, "speed_m_s = 0\nfrom_deg = 200"))
+    built = [
+        build_missions(robust_plan(s.problem), s.problem, s.frame, Firmware.ARDUPILOT)
+        for s in (today, still)
+    ]
+    assert built[0].expected_time_s == built[1].expected_time_s
+    for mission in built[1].missions:
+        for suffix, text in (
+            ("waypoints", waypoints_text(mission)),
+            ("plan", qgc_plan_text(mission)),
+        ):
+            assert (
+                text == (DATA / "golden" / f"small-vehicle-{mission.vehicle}.{suffix}").read_text()
+            )
+
+
+def test_the_missions_expected_times_are_flown_in_the_scenarios_wind(tmp_path: Path) -> None:
+    # Needs ftpgcs/mission.py to pass problem.wind to expected_time_s (see docs/wind.md).
+    today = load_scenario(DATA / "small.toml")
+    windy = load_scenario(_with_wind(tmp_path, "speed_m_s = 8\nfrom_deg = 270"))
+    still = build_missions(robust_plan(today.problem), today.problem, today.frame, Firmware.PX4)
+    blown = build_missions(robust_plan(windy.problem), windy.problem, windy.frame, Firmware.PX4)
+    assert [m.items for m in blown.missions] == [m.items for m in still.missions]
+    for calm_s, wind_s in zip(still.expected_time_s, blown.expected_time_s, strict=True):
+        # 8 m/s against a copter of at most 9.8 m/s airspeed: far longer, not without end.
+        assert calm_s * 1.2 < wind_s < calm_s * 5
+
+
+def test_a_wind_beyond_the_copter_is_refused_before_anything_is_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Needs ftpgcs/mission.py to pass problem.wind to expected_time_s (see docs/wind.md).
+    from ftpgcs.cli import main
+
+    path = _with_wind(
+        tmp_path, "speed_m_s = 14\nfrom_deg = 270", "[autopilot]\nmax_airspeed_m_s = 12.0\n\n"
+    )
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0
+    assert "cannot be reached against a 14 m/s wind from 270 deg" in err
+    assert "the copter holds at most 12.0 m/s airspeed" in err
+    assert not out.exists()

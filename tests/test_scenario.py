@@ -623,3 +623,66 @@ def test_data_no_mission_can_collect_names_the_sensor(
     error = refused(write(tmp_path, SMALL.replace(old, new, 1)))
     assert (error.sensor, error.field) == (sensor, "data")
     assert words in error.problem
+
+
+# --- [wind] ---------------------------------------------------------------------------------------
+
+
+def with_wind(directory: Path, table: str) -> Path:
+    return write(directory, HEAD + f"[wind]\n{table}\n\n" + SMALL[SMALL.index("[[sensors]]") :])
+
+
+def test_a_wind_loads_as_forecasts_give_it(tmp_path):
+    from ftpgcs.planning.wind import Wind
+    from ftpgcs.scenario import scenario_toml
+
+    path = with_wind(tmp_path, "speed_m_s = 8\nfrom_deg = 270\ngust_m_s = 11.5")
+    scenario = load_scenario(path)
+    assert scenario.wind == Wind(8.0, 270.0, 11.5)
+    assert scenario.problem.wind == scenario.wind  # the planners and time models read it there
+    # Written beside the plan, and read back the same.
+    copy = write(tmp_path, scenario_toml(scenario), "copy.toml")
+    assert load_scenario(copy).wind == scenario.wind
+
+
+def test_no_wind_or_a_still_one_is_still_air_to_the_byte(tmp_path):
+    from ftpgcs.planning.wind import STILL_AIR
+    from ftpgcs.scenario import scenario_toml
+
+    today = load_scenario(DATA / "small.toml")
+    assert today.wind == STILL_AIR
+    for table in ("speed_m_s = 0", "speed_m_s = 0.0\nfrom_deg = 135"):
+        still = load_scenario(with_wind(tmp_path, table))
+        assert still.wind == STILL_AIR
+        assert still.problem == today.problem
+        assert scenario_toml(still) == scenario_toml(today)  # no [wind] written
+
+
+@pytest.mark.parametrize(
+    ("table", "field", "words"),
+    [
+        ("speed_m_s = -2\nfrom_deg = 90", "wind.speed_m_s", "must be >= 0"),
+        ('speed_m_s = "8"\nfrom_deg = 90', "wind.speed_m_s", "must be a number"),
+        ("speed_m_s = 8\nfrom_deg = 360", "wind.from_deg", "must be in [0, 360)"),
+        ("speed_m_s = 8\nfrom_deg = -10", "wind.from_deg", "must be in [0, 360)"),
+        ("speed_m_s = 8", "wind.from_deg", "missing required key"),
+        ("from_deg = 90", "wind.speed_m_s", "missing required key"),
+        ("speed_m_s = 8\nfrom_deg = 90\ngust_m_s = 5", "wind.gust_m_s", "must be >= wind.speed"),
+        ("speed_m_s = 8\ndirection = 90", "wind.direction", "unknown key"),
+    ],
+)
+def test_a_bad_wind_is_one_error_naming_the_field(tmp_path, table, field, words):
+    error = refused(with_wind(tmp_path, table))
+    assert error.field == field
+    assert words in error.problem
+
+
+def test_a_bad_wind_exits_2_through_ftpgcs_plan_and_writes_nothing(tmp_path, capsys):
+    from ftpgcs.cli import main
+
+    path = with_wind(tmp_path, "speed_m_s = 8\nfrom_deg = 400")
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "wind.from_deg: must be in [0, 360)" in err
+    assert not out.exists()

@@ -47,6 +47,18 @@ from ftpgcs.items import (
 )
 from ftpgcs.planning.flight_time import AutopilotParams
 
+# The fastest ArduCopter flies through the air, which caps its ground speed into a wind. In
+# AUTO its lean is limited to ANGLE_MAX (3000 cdeg: AC_ATTITUDE_CONTROL_ANGLE_MAX_DEFAULT is
+# 30 degrees, AC_AttitudeControl.cpp); holding height at lean theta its thrust pushes it
+# horizontally at g tan(theta). Measured, not derived: flown into SIM_WIND on ArduCopter SITL
+# (master 90700977, default frame, ANGLE_MAX 3000; tests/data/sitl_flights/wind/), the copter
+# tops out at 10.3 m/s of airspeed head-on (10.27-10.42 over the speed-limited legs, at 8 and
+# 12 m/s commanded; tilt 30.0 deg). SIM_Frame.cpp's momentum drag is why a quadratic-only
+# estimate (15.08 sqrt(tan 30) = 11.46 m/s) is too high. Crosswind legs fly up to 2 m/s faster
+# than this isotropic cap allows (per-axis drag): the model is pessimistic there, never
+# optimistic by more than 0.05 m/s.
+ARDUCOPTER_MAX_AIRSPEED_M_S = 10.3
+
 # custom_mode numbers (ArduCopter/mode.h).
 MODES = MappingProxyType(
     {
@@ -144,6 +156,7 @@ class ArduCopter(Autopilot):
         takeoff_extra_s=0.2,
         land_start_s=1.8,
         land_detect_s=1.75,
+        max_airspeed_m_s=ARDUCOPTER_MAX_AIRSPEED_M_S,
     )
     max_hover_s: ClassVar[float] = float(_UINT16_MAX)
     min_hover_s: ClassVar[float] = 1.0  # whole seconds

@@ -38,6 +38,15 @@ from ftpgcs.autopilots.base import (
 from ftpgcs.items import ABSOLUTE_FRAMES, POSITIONAL, Firmware, MavCmd, MavFrame, MissionItem
 from ftpgcs.planning.flight_time import AutopilotParams
 
+# The fastest PX4 (as SIH simulates it) flies through the air: what caps its ground speed into
+# a wind. From its own limits, not a flight in wind (SIH in ../shared/sitl has no wind model):
+# MPC_XY_VEL_MAX 12 m/s caps any horizontal speed; MPC_TILTMAX_AIR 45 degrees caps the lean,
+# and SIH's drag is linear, D = -SIH_KDV v with SIH_KDV 1 N/(m/s) on SIH_MASS 1 kg
+# (src/modules/simulation/simulator_sih/sih.cpp and its params), so at 45 degrees it balances
+# at m g tan 45 / KDV = 9.81 m/s, below MPC_XY_VEL_MAX. (Its still-air cruise of 9.75 m/s
+# commanded 10 agrees.) A real airframe should set [autopilot] max_airspeed_m_s.
+PX4_MAX_AIRSPEED_M_S = min(12.0, 1.0 * 9.80665 * math.tan(math.radians(45.0)) / 1.0)
+
 # custom_mode: main mode in bits 16-23, sub mode in 24-31 (px4_custom_mode.h); names as
 # QGroundControl shows them.
 MAIN_MODES = MappingProxyType(
@@ -128,6 +137,7 @@ class Px4(Autopilot):
         land_crawl_alt_m=1.0,
         land_crawl_speed_m_s=0.3,
         land_detect_s=4.0,
+        max_airspeed_m_s=PX4_MAX_AIRSPEED_M_S,
     )
     max_hover_s: ClassVar[float] = 3.0e38
     # PX4 flies through a loiter of 1 s or less (passing 0.04-0.64 m from it at 1.3-1.9 m/s

@@ -25,6 +25,12 @@ land_ramp_bottom_m, land_speed, the last land_crawl_alt_m at land_crawl_speed) +
 land_detect_s (touchdown to landed and disarmed, where flown time ends). A speed change
 between such segments costs (v-u)^2/(2 a v) in the faster one. Dives and climbs: a trapezoid
 at the vertical speeds, climbs + climb_settle_s.
+
+In a wind (planning/wind.py), each horizontal leg cruises at min(v_e, g), g the wind-triangle
+ground speed along it for the commanded v and the firmware's max_airspeed_m_s, at the mean
+wind; corners and stops keep their still-air form at that leg's speed. A leg or a held hover
+that cannot be flown at the gust is refused (ScenarioError naming the sensor). Vertical legs,
+take-off and landing are as in still air; a calm wind leaves every time as it was.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from dataclasses import dataclass, fields, replace
 
 from ftpgcs.errors import ScenarioError
 from ftpgcs.planning.plan import Leg, LegKind
+from ftpgcs.planning.wind import STILL_AIR, Wind, ground_speed_m_s, holds_hover
 
 _ZERO_OK = frozenset(
     {
@@ -94,6 +101,9 @@ class AutopilotParams:
     land_crawl_alt_m: float = 0.0
     land_crawl_speed_m_s: float | None = None
     land_detect_s: float = 0.0
+    max_airspeed_m_s: float | None = None
+    """The fastest it flies through the air (lean angle against drag): what caps its ground
+    speed into a wind; None: no cap known (a wind then changes no time)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -202,6 +212,65 @@ def _unit(leg: Leg) -> tuple[float, float]:
     return (dx / n, dy / n)
 
 
+class _InWind:
+    """One mission's legs in one wind: the legs and hovers it forbids (judged at the gust) and
+    each leg's cruise speed (at the mean wind); see planning/wind.py."""
+
+    def __init__(
+        self,
+        wind: Wind,
+        max_airspeed_m_s: float | None,
+        legs: Sequence[Leg],
+        sensor_ids: Sequence[str],
+    ) -> None:
+        self.wind, self.legs, self.ids = wind, legs, sensor_ids
+        # No cap known, or no wind at all: nothing changes and nothing is refused.
+        self.cap = max_airspeed_m_s if wind.peak_m_s > 0 else None
+
+    def _sensor_id(self, k: int) -> str | None:
+        """The sensor leg k serves or leads to; None: the base (take-off, return, landing)."""
+        if self.legs[k].kind in (LegKind.RETURN, LegKind.TAKEOFF, LegKind.LAND):
+            return None
+        sensor = next((leg.sensor for leg in self.legs[k:] if leg.sensor is not None), None)
+        if sensor is None:
+            return None
+        return self.ids[sensor] if sensor < len(self.ids) else f"#{sensor}"
+
+    def _refuse(self, k: int, what: str, cap: float) -> ScenarioError:
+        who = self._sensor_id(k)
+        return ScenarioError(
+            f"{what.format(it='it' if who else 'the base')} {self.wind.describe()}: the copter "
+            f"holds at most {cap:.1f} m/s airspeed",
+            field=None if who else "wind",
+            sensor=who,
+        )
+
+    def check(self, held: Sequence[bool]) -> None:
+        """Refuse the first leg the wind forbids (``held``: which legs hold position). Legs
+        are checked first: a wind too strong to hover in also keeps the sensors upwind out of
+        reach, and naming one of them tells the user more than naming the base."""
+        cap = self.cap
+        if cap is None:
+            return
+        for k, leg in enumerate(self.legs):
+            if _horizontal(leg) and (
+                ground_speed_m_s(_unit(leg), math.inf, self.wind.peak_towards_m_s, cap) is None
+            ):
+                raise self._refuse(k, "{it} cannot be reached against", cap)
+        if not holds_hover(self.wind.peak_m_s, cap):
+            # Name a sensor whose hover it cannot hold, else the base (take-off, landing).
+            hovers = [k for k, h in enumerate(held) if h and self.legs[k].kind is LegKind.HOVER]
+            k = hovers[0] if hovers else 0
+            raise self._refuse(k, "cannot hold position over {it} in", cap)
+
+    def cruise_m_s(self, unit: tuple[float, float], commanded: float, v_e: float) -> float:
+        """A horizontal leg's cruise speed: v_e in still air, min(v_e, g) in a wind."""
+        if self.cap is None or self.wind.calm:
+            return v_e
+        g = ground_speed_m_s(unit, commanded, self.wind.towards_m_s, self.cap)
+        return v_e if g is None else min(v_e, g)  # None: refused by check() at the gust
+
+
 def corner_speed_m_s(p: AutopilotParams, v: float, theta_rad: float) -> float:
     """The time-equivalent speed at a waypoint passed without stopping (turn theta)."""
     if theta_rad < 1e-3:
@@ -218,8 +287,11 @@ def leg_times_s(
     params: AutopilotParams,
     horizontal_speed_m_s: float,
     vertical_speed_m_s: float,
+    wind: Wind = STILL_AIR,
+    sensor_ids: Sequence[str] = (),
 ) -> list[float]:
-    """Each leg's expected time, in order."""
+    """Each leg's expected time, in order, in ``wind`` (``sensor_ids``: Problem.sensors' ids,
+    to name the sensor in an error about a leg the wind forbids)."""
     p = params
     climb = p.climb_speed_m_s or vertical_speed_m_s
     descent = p.descent_speed_m_s or vertical_speed_m_s
@@ -235,6 +307,14 @@ def leg_times_s(
             j += step
         return legs[j] if 0 <= j < n and _horizontal(legs[j]) else None
 
+    air = _InWind(wind, p.max_airspeed_m_s, legs, sensor_ids)
+    holds = (LegKind.TAKEOFF, LegKind.LAND)
+    air.check(
+        [
+            leg.kind in holds or (leg.kind is LegKind.HOVER and not flown_through(k))
+            for k, leg in enumerate(legs)
+        ]
+    )
     out = []
     for k, leg in enumerate(legs):
         match leg.kind:
@@ -264,6 +344,7 @@ def leg_times_s(
                     out.append(vertical)
                     continue
                 here = _unit(leg)
+                v_leg = air.cruise_m_s(here, horizontal_speed_m_s, v_e)
                 ends = []
                 for other in (neighbour(k, -1), neighbour(k, +1)):
                     if other is None:
@@ -271,8 +352,8 @@ def leg_times_s(
                         continue
                     there = _unit(other)
                     cos = max(-1.0, min(1.0, here[0] * there[0] + here[1] * there[1]))
-                    ends.append(corner_speed_m_s(p, v_e, math.acos(cos)))
-                t = leg_time_s(leg.horizontal_m, v_e, ends[0], ends[1], p.horizontal_accel_m_s2)
+                    ends.append(corner_speed_m_s(p, v_leg, math.acos(cos)))
+                t = leg_time_s(leg.horizontal_m, v_leg, ends[0], ends[1], p.horizontal_accel_m_s2)
                 out.append(max(t, vertical))
     return out
 
@@ -282,6 +363,10 @@ def expected_time_s(
     params: AutopilotParams,
     horizontal_speed_m_s: float,
     vertical_speed_m_s: float,
+    wind: Wind = STILL_AIR,
+    sensor_ids: Sequence[str] = (),
 ) -> float:
-    """One vehicle's legs (a mission as written, turned into legs) as an autopilot flies them."""
-    return sum(leg_times_s(legs, params, horizontal_speed_m_s, vertical_speed_m_s))
+    """One vehicle's legs (a mission as written, turned into legs) as an autopilot flies them,
+    in ``wind`` (still air by default)."""
+    times = leg_times_s(legs, params, horizontal_speed_m_s, vertical_speed_m_s, wind, sensor_ids)
+    return sum(times)

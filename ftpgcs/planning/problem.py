@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from ftpgcs.errors import ScenarioError
+from ftpgcs.planning.wind import STILL_AIR, Wind
 
 
 def _finite(name: str, value: float) -> None:
@@ -175,6 +176,9 @@ class Problem:
     ``flight`` is how the autopilot will fly the plan (corners cut, shortest stop, hover
     step): planners that judge their candidates as flown read it (see planning/flown.py).
     The default is the paper's model, where a copter flies exactly what is drawn.
+
+    ``wind`` is the wind the plan is made for (still air by default): expected times fly
+    each leg at its wind-triangle ground speed (planning/wind.py, planning/flight_time.py).
     """
 
     radio: Radio
@@ -182,6 +186,7 @@ class Problem:
     sensors: tuple[Sensor, ...]
     position_error_m: float = 0.0
     flight: FlightRules = field(default_factory=FlightRules)
+    wind: Wind = STILL_AIR
 
     def __post_init__(self) -> None:
         if not self.sensors:
@@ -298,6 +303,10 @@ class Problem:
     def with_flight(self, flight: FlightRules) -> Problem:
         """The same field, flown by autopilots with these rules."""
         return replace(self, flight=flight)
+
+    def with_wind(self, wind: Wind) -> Problem:
+        """The same field, planned for (and flown in) this wind."""
+        return replace(self, wind=wind)
 
     def with_position_error(self, position_error_m: float) -> Problem:
         """The same field with every disk shrunk by ``position_error_m`` (0: the paper's)."""

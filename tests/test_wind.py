@@ -1,0 +1,187 @@
+"""The wind triangle and the expected flight time in wind: by hand, both ways round, and calm."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from ftpgcs.autopilots import autopilot
+from ftpgcs.errors import InputError, ScenarioError
+from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s, leg_time_s
+from ftpgcs.planning.plan import Leg, LegKind
+from ftpgcs.planning.wind import STILL_AIR, Wind, ground_speed_m_s
+
+EAST, WEST, NORTH = (1.0, 0.0), (-1.0, 0.0), (0.0, 1.0)
+
+
+def test_from_deg_is_where_it_blows_from() -> None:
+    # From the north the air moves south; from the west (270) it moves east.
+    assert Wind(5.0, 0.0).towards_m_s == pytest.approx((0.0, -5.0))
+    assert Wind(5.0, 90.0).towards_m_s == pytest.approx((-5.0, 0.0))
+    assert Wind(5.0, 270.0).towards_m_s == pytest.approx((5.0, 0.0))
+    assert Wind(5.0, 270.0, 9.0).peak_towards_m_s == pytest.approx((9.0, 0.0))
+    assert Wind(5.0, 270.0).peak_m_s == 5.0
+
+
+def test_the_triangle_solved_by_hand() -> None:
+    w = Wind(10.0, 270.0).towards_m_s  # 10 m/s towards the east
+    assert ground_speed_m_s(EAST, 8.0, w, 12.0) == pytest.approx(8.0)  # downwind: as set
+    assert ground_speed_m_s(WEST, 8.0, w, 12.0) == pytest.approx(2.0)  # 12 - 10 into it
+    # Across it: the air vector (g, -6)... here g north, 6 east: g = sqrt(10^2 - 6^2).
+    assert ground_speed_m_s(NORTH, 10.0, (6.0, 0.0), 10.0) == pytest.approx(8.0)
+    # Quartering, 5 m/s from the north-east, flying east at the 10 m/s cap:
+    # (g + 5/sqrt2)^2 + (5/sqrt2)^2 = 100, g = sqrt(87.5) - 3.5355 = 5.8186.
+    quarter = Wind(5.0, 45.0).towards_m_s
+    assert ground_speed_m_s(EAST, 10.0, quarter, 10.0) == pytest.approx(5.8186, abs=1e-4)
+    # And the copter is never faster through the air than its cap at that ground speed.
+    g = ground_speed_m_s(EAST, 10.0, quarter, 10.0)
+    assert g is not None
+    assert math.hypot(g - quarter[0], -quarter[1]) == pytest.approx(10.0)
+
+
+def test_winds_it_cannot_fly_against() -> None:
+    w = Wind(14.0, 270.0).towards_m_s
+    assert ground_speed_m_s(WEST, 8.0, w, 12.0) is None  # head wind stronger than the copter
+    assert ground_speed_m_s(NORTH, 8.0, w, 12.0) is None  # cross wind alone beyond the cap
+    # A tail wind that blows it faster than commanded even leaning back at the cap.
+    assert ground_speed_m_s(EAST, 1.0, w, 12.0) is None
+
+
+def test_a_still_wind_is_todays_time_to_the_bit() -> None:
+    for firmware in ("ardupilot", "px4"):
+        p = autopilot(firmware).defaults
+        today = expected_time_s(_tour(), p, 10.0, 2.0)
+        for calm in (STILL_AIR, Wind(0.0, 123.0), Wind(0.0, 200.0, 4.0)):
+            assert expected_time_s(_tour(), p, 10.0, 2.0, calm, IDS) == today
+
+
+def test_an_upwind_leg_by_hand() -> None:
+    p = autopilot("ardupilot").defaults  # cruise_factor 1, no drag term
+    assert p.max_airspeed_m_s is not None
+    leg = [Leg(LegKind.TRANSIT, (0, 0, 30), (-1000, 0, 30))]
+    g = p.max_airspeed_m_s - 6.0  # 6 m/s from the west, flying west
+    got = expected_time_s(leg, p, 10.0, 2.0, Wind(6.0, 270.0))
+    assert got == pytest.approx(1000 / g + g / p.horizontal_accel_m_s2)
+    assert got == pytest.approx(leg_time_s(1000, g, 0, 0, p.horizontal_accel_m_s2))
+    back = [Leg(LegKind.TRANSIT, (-1000, 0, 30), (0, 0, 30))]
+    assert expected_time_s(back, p, 10.0, 2.0, Wind(6.0, 270.0)) == pytest.approx(
+        expected_time_s(back, p, 10.0, 2.0)  # downwind it flies as commanded
+    )
+
+
+IDS = ("s1", "s2", "s3")
+
+
+def _tour(reverse: bool = False) -> list[Leg]:
+    """Base, then sensors s1 (1000 m east) and s2 (800 m north of half-way), and back."""
+    h, h0 = 40.0, 15.0
+    stops = [(1000.0, 0.0, 0), (500.0, 800.0, 1)]
+    if reverse:
+        stops.reverse()
+    legs = [Leg(LegKind.TAKEOFF, (0, 0, 0), (0, 0, h))]
+    at = (0.0, 0.0)
+    for x, y, s in stops:
+        legs += [
+            Leg(LegKind.TRANSIT, (*at, h), (x, y, h)),
+            Leg(LegKind.DIVE, (x, y, h), (x, y, h0), sensor=s),
+            Leg(LegKind.HOVER, (x, y, h0), (x, y, h0), hover_s=6.0, sensor=s),
+            Leg(LegKind.CLIMB, (x, y, h0), (x, y, h), sensor=s),
+        ]
+        at = (x, y)
+    legs += [
+        Leg(LegKind.RETURN, (*at, h), (0, 0, h)),
+        Leg(LegKind.LAND, (0, 0, h), (0, 0, 0)),
+    ]
+    return legs
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_a_tour_in_wind_is_not_the_same_flown_both_ways(firmware: str) -> None:
+    p = autopilot(firmware).defaults
+    wind = Wind(6.0, 250.0)
+    still = expected_time_s(_tour(), p, 8.0, 2.0)
+    assert expected_time_s(_tour(reverse=True), p, 8.0, 2.0) == pytest.approx(still)
+    one = expected_time_s(_tour(), p, 8.0, 2.0, wind, IDS)
+    other = expected_time_s(_tour(reverse=True), p, 8.0, 2.0, wind, IDS)
+    assert one > still and other > still
+    assert abs(one - other) > 5.0  # seconds: the long legs swap head and tail wind
+
+
+def _capped(cap_m_s: float) -> AutopilotParams:
+    return replace(autopilot("ardupilot").defaults, max_airspeed_m_s=cap_m_s)
+
+
+def test_a_sensor_out_of_reach_is_named() -> None:
+    legs = [
+        Leg(LegKind.TAKEOFF, (0, 0, 0), (0, 0, 40)),
+        Leg(LegKind.TRANSIT, (0, 0, 40), (0, 0, 40)),  # no move: not a horizontal leg
+        Leg(LegKind.TRANSIT, (0, 0, 40), (-900, 0, 40)),  # west, into a wind from 270
+        Leg(LegKind.HOVER, (-900, 0, 40), (-900, 0, 40), hover_s=5.0, sensor=2),
+        Leg(LegKind.RETURN, (-900, 0, 40), (0, 0, 40)),
+        Leg(LegKind.LAND, (0, 0, 40), (0, 0, 0)),
+    ]
+    with pytest.raises(InputError) as caught:
+        expected_time_s(legs, _capped(12.0), 8.0, 2.0, Wind(14.0, 270.0), IDS)
+    assert str(caught.value) == (
+        "sensor 's3': it cannot be reached against a 14 m/s wind from 270 deg: the copter "
+        "holds at most 12.0 m/s airspeed"
+    )
+
+
+def test_the_gust_decides_what_can_be_flown_and_the_mean_how_long() -> None:
+    p = _capped(12.0)
+    mean = expected_time_s(_tour(), p, 8.0, 2.0, Wind(5.0, 250.0), IDS)
+    assert expected_time_s(_tour(), p, 8.0, 2.0, Wind(5.0, 250.0, 11.0), IDS) == mean
+    # A gust past the cap: the leg to s2 (north-west, across the gust) cannot be flown.
+    with pytest.raises(ScenarioError) as caught:
+        expected_time_s(_tour(), p, 8.0, 2.0, Wind(5.0, 250.0, 12.5), IDS)
+    assert caught.value.sensor == "s2"
+    assert "it cannot be reached against a 5 m/s wind from 250 deg (gusts 12.5 m/s)" in str(
+        caught.value
+    )
+
+
+def test_a_hover_it_cannot_hold_is_named() -> None:
+    h = 30.0
+    legs = [
+        Leg(LegKind.TAKEOFF, (0, 0, 0), (0, 0, h)),
+        Leg(LegKind.HOVER, (0, 0, h), (0, 0, h), hover_s=5.0, sensor=0),
+        Leg(LegKind.LAND, (0, 0, h), (0, 0, 0)),
+    ]
+    with pytest.raises(ScenarioError) as caught:
+        expected_time_s(legs, _capped(12.0), 8.0, 2.0, Wind(12.5, 0.0), IDS)
+    assert str(caught.value) == (
+        "sensor 's1': cannot hold position over it in a 12.5 m/s wind from 0 deg: the copter "
+        "holds at most 12.0 m/s airspeed"
+    )
+    # Without a hover, the take-off and landing are what it cannot hold, at the base.
+    with pytest.raises(ScenarioError, match="wind: cannot hold position over the base in"):
+        expected_time_s([legs[0], legs[2]], _capped(12.0), 8.0, 2.0, Wind(12.5, 0.0), IDS)
+    # At the cap exactly, it holds (at airspeed = wind): no extra time.
+    held = expected_time_s(legs, _capped(12.0), 8.0, 2.0, Wind(12.0, 0.0), IDS)
+    assert held == expected_time_s(legs, _capped(12.0), 8.0, 2.0)
+
+
+def test_without_a_known_cap_the_wind_changes_nothing() -> None:
+    p = replace(autopilot("ardupilot").defaults, max_airspeed_m_s=None)
+    assert expected_time_s(_tour(), p, 8.0, 2.0, Wind(30.0, 0.0)) == expected_time_s(
+        _tour(), p, 8.0, 2.0
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        ((-1.0, 0.0), "wind.speed_m_s"),
+        ((5.0, 360.0), "wind.from_deg"),
+        ((5.0, -0.5), "wind.from_deg"),
+        ((5.0, 10.0, 4.0), "wind.gust_m_s"),
+        ((math.nan, 10.0), "wind.speed_m_s"),
+    ],
+)
+def test_bad_winds_name_the_field(args: tuple[float, ...], field: str) -> None:
+    with pytest.raises(ScenarioError) as caught:
+        Wind(*args)
+    assert caught.value.field == field
