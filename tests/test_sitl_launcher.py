@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import time
 from collections.abc import Iterator
@@ -206,3 +207,63 @@ def test_one_ardupilot_vehicle_answers_and_is_gone_afterwards() -> None:
         time.sleep(0.1)
     with pytest.raises(ProcessLookupError):
         os.kill(pids[0], 0)
+
+
+def _recording_binary(tmp_path: Path) -> Path:
+    """A stand-in for arducopter: records its arguments and its extra defaults file, then waits
+    to be stopped (the fleet removes the vehicles' directories, so it copies them out)."""
+    script = tmp_path / "arducopter"
+    script.write_text(
+        "#!/bin/sh\n"
+        f'echo "$@" > {tmp_path}/args-$$.txt\n'
+        f"cat extra.parm > {tmp_path}/extra-$$.parm 2>/dev/null\n"
+        "exec sleep 30\n"
+    )
+    script.chmod(0o755)
+    return script
+
+
+def test_params_reach_ardupilot_as_a_second_defaults_file(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    monkeypatch.setenv("ARDUPILOT_SITL", str(_recording_binary(tmp_path)))
+    monkeypatch.setenv("ARDUPILOT_DEFAULTS", str(tmp_path / "copter.parm"))
+    (tmp_path / "copter.parm").write_text("SIM_WIND_SPD 0\n")
+    wind = {"SIM_WIND_SPD": 10, "SIM_WIND_DIR": 250.0, "SIM_WIND_T": 1}
+    with SitlFleet("ardupilot", 2, HOME, first_instance=20, params=wind, settle_s=0.5) as fleet:
+        workdir = fleet.workdir
+        assert workdir is not None
+        seen = {(workdir / f"vehicle-{k}" / "extra.parm").read_text() for k in (1, 2)}
+    assert seen == {"SIM_WIND_SPD 10.0\nSIM_WIND_DIR 250.0\nSIM_WIND_T 1.0\n"}
+    args = sorted(p.read_text().split() for p in tmp_path.glob("args-*.txt"))
+    assert len(args) == 2
+    for instance, argv in zip((20, 21), args, strict=True):
+        defaults = argv[argv.index("--defaults") + 1]
+        assert (
+            defaults == f"{tmp_path / 'copter.parm'},{workdir}/vehicle-{instance - 19}/extra.parm"
+        )
+        assert argv[argv.index("-I") + 1] == str(instance)
+    assert sorted(p.read_text() for p in tmp_path.glob("extra-*.parm")) == [seen.pop()] * 2
+
+
+def test_no_params_no_second_defaults_file(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("ARDUPILOT_SITL", str(_recording_binary(tmp_path)))
+    monkeypatch.setenv("ARDUPILOT_DEFAULTS", str(tmp_path / "copter.parm"))
+    (tmp_path / "copter.parm").write_text("")
+    with SitlFleet("ardupilot", 1, HOME, first_instance=20, settle_s=0.5) as fleet:
+        assert fleet.workdir is not None
+        assert not (fleet.workdir / "vehicle-1" / "extra.parm").exists()
+    (argv,) = [p.read_text().split() for p in tmp_path.glob("args-*.txt")]
+    assert argv[argv.index("--defaults") + 1] == str(tmp_path / "copter.parm")
+
+
+def test_px4_refuses_params_naming_sih_without_wind(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    for name in SITL_VARIABLES:
+        monkeypatch.setenv(name, str(tmp_path))
+    with pytest.raises(InputError, match=r"^PX4 SITL: cannot set SIM_WIND_SPD: .*no wind model"):
+        SitlFleet("px4", 1, HOME, params={"SIM_WIND_SPD": 5.0})
+    for bad, match in (({"SIM WIND": 1.0}, "not a parameter name"), ({"X": math.nan}, "number")):
+        with pytest.raises(InputError, match=match):
+            SitlFleet("ardupilot", 1, HOME, params=bad)

@@ -11,7 +11,13 @@ from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import InputError, ScenarioError
 from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s, leg_time_s
 from ftpgcs.planning.plan import Leg, LegKind
-from ftpgcs.planning.wind import STILL_AIR, Wind, ground_speed_m_s
+from ftpgcs.planning.wind import (
+    STILL_AIR,
+    Wind,
+    airspeed_cap_m_s,
+    ground_speed_m_s,
+    ground_speed_sideslip_m_s,
+)
 
 EAST, WEST, NORTH = (1.0, 0.0), (-1.0, 0.0), (0.0, 1.0)
 
@@ -185,3 +191,42 @@ def test_bad_winds_name_the_field(args: tuple[float, ...], field: str) -> None:
     with pytest.raises(ScenarioError) as caught:
         Wind(*args)
     assert caught.value.field == field
+
+
+def test_the_sideslip_cap_by_hand() -> None:
+    # cos^4 b + sin^4 b: 1 head-on or side-on, 1/2 at 45 deg.
+    assert airspeed_cap_m_s(7.0, 0.0, 10.3, 0.17) == 10.3
+    assert airspeed_cap_m_s(0.0, -7.0, 10.3, 0.17) == 10.3
+    assert airspeed_cap_m_s(3.0, -3.0, 10.3, 0.17) == pytest.approx(10.3 * 0.5**-0.17)
+    b = math.radians(60.0)
+    along, across = math.cos(b), math.sin(b)
+    want = 10.3 * (math.cos(b) ** 4 + math.sin(b) ** 4) ** -0.17
+    assert airspeed_cap_m_s(along, across, 10.3, 0.17) == pytest.approx(want)
+    assert airspeed_cap_m_s(along, across, 10.3, 0.0) == 10.3
+
+
+def test_a_cross_wind_leg_flies_faster_with_the_sideslip_term() -> None:
+    north, wind = (0.0, 1.0), (10.0, 0.0)  # 10 m/s from the west across a leg flown north
+    isotropic = ground_speed_m_s(north, 8.0, wind, 10.3)
+    assert isotropic == pytest.approx(math.sqrt(10.3**2 - 100.0))  # 2.47 m/s
+    assert ground_speed_sideslip_m_s(north, 8.0, wind, 10.3, 0.0) == isotropic
+    g = ground_speed_sideslip_m_s(north, 8.0, wind, 10.3, 0.17)
+    assert g is not None and 4.0 < g < 4.2  # the air at b = atan(10 / g) to the track
+    assert math.hypot(g, 10.0) == pytest.approx(airspeed_cap_m_s(g, -10.0, 10.3, 0.17))
+    # Head-on the cap is the head-on one; downwind, as commanded; too strong, still refused.
+    assert ground_speed_sideslip_m_s((-1.0, 0.0), 8.0, wind, 10.3, 0.17) == pytest.approx(0.3)
+    assert ground_speed_sideslip_m_s((1.0, 0.0), 8.0, wind, 10.3, 0.17) == 8.0
+    assert ground_speed_sideslip_m_s(north, 8.0, (11.0, 0.0), 10.3, 0.17) is None
+
+
+def test_the_sideslip_term_changes_cross_wind_legs_only() -> None:
+    p = replace(autopilot("ardupilot").defaults, sideslip_exponent=0.0)
+    q = replace(p, sideslip_exponent=0.17)
+    across = [Leg(LegKind.TRANSIT, (0, 0, 30), (0, 1000, 30))]
+    head_on = [Leg(LegKind.TRANSIT, (0, 0, 30), (-1000, 0, 30))]
+    wind = Wind(8.0, 270.0)
+    assert expected_time_s(across, q, 8.0, 2.0, wind) < expected_time_s(across, p, 8.0, 2.0, wind)
+    assert expected_time_s(head_on, q, 8.0, 2.0, wind) == expected_time_s(
+        head_on, p, 8.0, 2.0, wind
+    )
+    assert expected_time_s(_tour(), q, 8.0, 2.0) == expected_time_s(_tour(), p, 8.0, 2.0)

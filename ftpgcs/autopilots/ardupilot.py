@@ -157,6 +157,9 @@ class ArduCopter(Autopilot):
         land_start_s=1.8,
         land_detect_s=1.75,
         max_airspeed_m_s=ARDUCOPTER_MAX_AIRSPEED_M_S,
+        # SITL's drag is per body axis: the cap grows with sideslip (fitted on the kept wind
+        # flights, tests/data/sitl_flights/wind/, within 0.12 m/s on 60 speed-limited legs).
+        sideslip_exponent=0.17,
     )
     max_hover_s: ClassVar[float] = float(_UINT16_MAX)
     min_hover_s: ClassVar[float] = 1.0  # whole seconds

@@ -41,7 +41,13 @@ from dataclasses import dataclass, fields, replace
 
 from ftpgcs.errors import ScenarioError
 from ftpgcs.planning.plan import Leg, LegKind
-from ftpgcs.planning.wind import STILL_AIR, Wind, ground_speed_m_s, holds_hover
+from ftpgcs.planning.wind import (
+    STILL_AIR,
+    Wind,
+    ground_speed_m_s,
+    ground_speed_sideslip_m_s,
+    holds_hover,
+)
 
 _ZERO_OK = frozenset(
     {
@@ -52,6 +58,7 @@ _ZERO_OK = frozenset(
         "corner_exponent",
         "corner_reverse_m_s",
         "cruise_drag_s_m",
+        "sideslip_exponent",
         "pass_hover_max_s",
         "hover_settle_s",
         "climb_settle_s",
@@ -104,6 +111,9 @@ class AutopilotParams:
     max_airspeed_m_s: float | None = None
     """The fastest it flies through the air (lean angle against drag): what caps its ground
     speed into a wind; None: no cap known (a wind then changes no time)."""
+    sideslip_exponent: float = 0.0
+    """How the airspeed limit grows with the sideslip b of the air to the track:
+    max_airspeed_m_s (cos^4 b + sin^4 b)^-exponent (planning/wind.py); 0: one limit."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -222,8 +232,10 @@ class _InWind:
         max_airspeed_m_s: float | None,
         legs: Sequence[Leg],
         sensor_ids: Sequence[str],
+        sideslip_exponent: float = 0.0,
     ) -> None:
         self.wind, self.legs, self.ids = wind, legs, sensor_ids
+        self.sideslip = sideslip_exponent
         # No cap known, or no wind at all: nothing changes and nothing is refused.
         self.cap = max_airspeed_m_s if wind.peak_m_s > 0 else None
 
@@ -267,7 +279,9 @@ class _InWind:
         """A horizontal leg's cruise speed: v_e in still air, min(v_e, g) in a wind."""
         if self.cap is None or self.wind.calm:
             return v_e
-        g = ground_speed_m_s(unit, commanded, self.wind.towards_m_s, self.cap)
+        g = ground_speed_sideslip_m_s(
+            unit, commanded, self.wind.towards_m_s, self.cap, self.sideslip
+        )
         return v_e if g is None else min(v_e, g)  # None: refused by check() at the gust
 
 
@@ -307,7 +321,7 @@ def leg_times_s(
             j += step
         return legs[j] if 0 <= j < n and _horizontal(legs[j]) else None
 
-    air = _InWind(wind, p.max_airspeed_m_s, legs, sensor_ids)
+    air = _InWind(wind, p.max_airspeed_m_s, legs, sensor_ids, p.sideslip_exponent)
     holds = (LegKind.TAKEOFF, LegKind.LAND)
     air.check(
         [

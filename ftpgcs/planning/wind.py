@@ -142,6 +142,72 @@ def ground_speed_m_s(
     return min(commanded_m_s, fastest)
 
 
+def airspeed_cap_m_s(
+    air_along_m_s: float, air_across_m_s: float, max_airspeed_m_s: float, sideslip_exponent: float
+) -> float:
+    """The airspeed limit for an air velocity at sideslip b to the track (its components along
+    and across it): ``max_airspeed_m_s`` (cos^4 b + sin^4 b)^-exponent.
+
+    Why: ArduCopter SITL's drag is per body axis and the copter faces along its track, so it
+    flies faster through the air when the air comes at it from the side (fitted on SITL's legs
+    in wind, exponent 0.17: 11.6 m/s at b = 45 deg for 10.3 head-on). Exponent 0: one limit
+    whatever the sideslip.
+
+    >>> airspeed_cap_m_s(5.0, 0.0, 10.3, 0.17), airspeed_cap_m_s(0.0, 5.0, 10.3, 0.17)
+    (10.3, 10.3)
+    >>> round(airspeed_cap_m_s(1.0, 1.0, 10.3, 0.17), 2)
+    11.59
+    """
+    square = air_along_m_s * air_along_m_s + air_across_m_s * air_across_m_s
+    if sideslip_exponent == 0.0 or square == 0.0:
+        return max_airspeed_m_s
+    # cos^4 + sin^4 = 1 - 2 cos^2 sin^2, from the components without an angle.
+    mixed = 2.0 * air_along_m_s * air_along_m_s * air_across_m_s * air_across_m_s / square**2
+    return max_airspeed_m_s * float((1.0 - mixed) ** -sideslip_exponent)
+
+
+def ground_speed_sideslip_m_s(
+    unit: Vector,
+    commanded_m_s: float,
+    wind_m_s: Vector,
+    max_airspeed_m_s: float,
+    sideslip_exponent: float,
+) -> float | None:
+    """``ground_speed_m_s`` with the airspeed limit growing with sideslip
+    (``airspeed_cap_m_s``): the largest g <= commanded with |g u - w| <= cap(b(g)).
+
+    The isotropic answer flies within it (the cap is never below ``max_airspeed_m_s``), so the
+    search starts there and bisects up to the commanded speed. None where the isotropic
+    triangle has no answer: whether a leg can be flown at all is judged without the sideslip
+    gain (the conservative side, at the gust).
+
+    >>> ground_speed_sideslip_m_s((0.0, 1.0), 8.0, (10.0, 0.0), 10.3, 0.0) == ground_speed_m_s(
+    ...     (0.0, 1.0), 8.0, (10.0, 0.0), 10.3)
+    True
+    >>> round(ground_speed_sideslip_m_s((0.0, 1.0), 8.0, (10.0, 0.0), 10.3, 0.17), 2)
+    4.1
+    """
+    low = ground_speed_m_s(unit, commanded_m_s, wind_m_s, max_airspeed_m_s)
+    if low is None or sideslip_exponent == 0.0 or low >= commanded_m_s:
+        return low
+    along = unit[0] * wind_m_s[0] + unit[1] * wind_m_s[1]
+    across = unit[0] * wind_m_s[1] - unit[1] * wind_m_s[0]
+
+    def flies(g: float) -> bool:
+        # The air velocity seen along and across the track: g u - w.
+        a_along, a_across = g - along, -across
+        cap = airspeed_cap_m_s(a_along, a_across, max_airspeed_m_s, sideslip_exponent)
+        return math.hypot(a_along, a_across) <= cap
+
+    if flies(commanded_m_s):
+        return commanded_m_s
+    high = commanded_m_s
+    for _ in range(50):  # to ~1e-15 of the commanded speed
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if flies(middle) else (low, middle)
+    return low
+
+
 def holds_hover(wind_m_s: float, max_airspeed_m_s: float) -> bool:
     """Whether a copter holds its position in a wind of this speed (at airspeed = wind)."""
     return wind_m_s <= max_airspeed_m_s

@@ -12,6 +12,13 @@ other's missions), and stops them all and removes the directories when its ``wit
   ``PX4_SIMULATOR=sihsim``, ``PX4_SIM_SPEED_FACTOR``, ``PX4_HOME_LAT/LON/ALT``, reached at
   ``udpin:127.0.0.1:14540+N``, sysid N+1. By default vehicle K is instance K-1.
 
+``params`` (name -> value) are set on every vehicle from its start. ArduCopter reads them as a
+second defaults file, ``--defaults $ARDUPILOT_DEFAULTS,extra.parm`` (written in each vehicle's
+directory), after copter.parm, so they win: the way to give SITL its simulated wind
+(``SIM_WIND_SPD``, ``SIM_WIND_DIR``, ``SIM_WIND_TURB``, ``SIM_WIND_T``) or GNSS noise. PX4 is
+refused any: its SIH has no wind model (no ``SIH_WIND_*``), and a parameter set after boot
+would not be in force from the start as ArduCopter's are.
+
 So by default vehicle K is sysid K on both firmwares. ``first_instance`` shifts the instances
 (and with them the ports and the sysids): pass ``sysids`` on to
 ``ftpgcs.link.fleet.fleet_targets(urls, m, sysids)`` (or ``--sysids``).
@@ -30,6 +37,7 @@ import signal
 import subprocess
 import tempfile
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
@@ -47,6 +55,8 @@ once in three demo runs, a mission uploaded to PX4 during its first seconds (at 
 beside other simulators) was answered MISSION_ACK ERROR.
 """
 LOG_NAME = "sitl.log"
+EXTRA_PARAMS_NAME = "extra.parm"
+"""ArduCopter's second defaults file, in each vehicle's directory: ``params``, one a line."""
 
 _ARDUPILOT_BASE_PORT = 5760  # instance I serves MAVLink (SERIAL0) on TCP 5760 + 10 I
 _PX4_BASE_PORT = 14540  # instance N sends its onboard stream to UDP 14540 + N
@@ -86,6 +96,7 @@ class SitlFleet:
         speedup: float = 5.0,
         first_instance: int | None = None,
         settle_s: float | None = None,
+        params: Mapping[str, float] | None = None,
     ) -> None:
         try:
             self.firmware = Firmware(firmware)
@@ -98,6 +109,7 @@ class SitlFleet:
             raise InputError(f"a SITL fleet needs at least 1 vehicle, got {vehicles}")
         if not speedup > 0.0:
             raise InputError(f"SITL speed-up must be > 0, got {speedup}")
+        self.params = _checked_params(self.firmware, params or {})
         self.vehicles = vehicles
         self.home = home
         self._speedup = float(speedup)
@@ -184,9 +196,15 @@ class SitlFleet:
 
     # -- starting and stopping ----------------------------------------------------------------
 
-    def _command(self, instance: int) -> tuple[list[str], dict[str, str] | None]:
+    def _command(self, instance: int, cwd: Path) -> tuple[list[str], dict[str, str] | None]:
         lat, lon, alt = self.home
         if self.firmware is Firmware.ARDUPILOT:
+            defaults = str(self._defaults)
+            if self.params:
+                # After copter.parm, so that these win over its values.
+                extra = cwd / EXTRA_PARAMS_NAME
+                extra.write_text("".join(f"{k} {v!r}\n" for k, v in self.params.items()))
+                defaults += f",{extra}"
             cmd = [
                 str(self._binary),
                 "--wipe",
@@ -197,7 +215,7 @@ class SitlFleet:
                 "--sysid",
                 str(self._sysid(instance)),
                 "--defaults",
-                str(self._defaults),
+                defaults,
                 "-I",
                 str(instance),
                 "--home",
@@ -223,7 +241,7 @@ class SitlFleet:
             for k, instance in enumerate(self.instances, start=1):
                 cwd = self._workdir / f"vehicle-{k}"
                 cwd.mkdir()
-                cmd, env = self._command(instance)
+                cmd, env = self._command(instance, cwd)
                 log = (cwd / LOG_NAME).open("wb")
                 try:
                     popen = subprocess.Popen(
@@ -280,6 +298,26 @@ class SitlFleet:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def _checked_params(firmware: Firmware, params: Mapping[str, float]) -> dict[str, float]:
+    """``params`` as name -> float; InputError for PX4 (SIH has no wind model) or a bad one."""
+    if not params:
+        return {}
+    if firmware is Firmware.PX4:
+        raise InputError(
+            f"PX4 SITL: cannot set {', '.join(params)}: its SIH simulator has no wind model "
+            "(no SIH_WIND_* parameters), and ftpgcs sets no PX4 parameter at start"
+        )
+    out = {}
+    for name, value in params.items():
+        # A parameter file line is NAME VALUE: a name with a space or comma would break it.
+        if not name or not all(c.isalnum() or c == "_" for c in name) or len(name) > 16:
+            raise InputError(f"ArduCopter SITL parameter {name!r}: not a parameter name")
+        if isinstance(value, bool) or not isinstance(value, int | float) or value != value:
+            raise InputError(f"ArduCopter SITL parameter {name}: {value!r} is not a number")
+        out[name] = float(value)
+    return out
 
 
 def _existing(name: str, value: str) -> Path:
