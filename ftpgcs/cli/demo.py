@@ -64,7 +64,9 @@ def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
 
 
 def _sim_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options ``ftpgcs.sim.fleet.run_sim`` reads (its docstring says what each does)."""
+    """The options ``ftpgcs.sim.fleet.run_sim`` reads (its docstring says what each does).
+
+    Declared here, not beside ``run_sim``, so that building the parser imports no simulator."""
     parser.add_argument("--vehicles", type=int, default=1, metavar="M", help="copters (sysid 1..M)")
     parser.add_argument(
         "--home", required=True, metavar="LAT,LON,ALT", help="where they boot (alt AMSL, m)"

@@ -159,59 +159,10 @@ def parse_home(text: str) -> tuple[float, float, float]:
     return lat, lon, alt
 
 
-def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options ``run_sim`` reads (see its docstring)."""
-    parser.add_argument("--vehicles", type=int, default=1, metavar="M", help="copters (sysid 1..M)")
-    parser.add_argument(
-        "--home", required=True, metavar="LAT,LON,ALT", help="where they boot (alt AMSL, m)"
-    )
-    parser.add_argument(
-        "--listen",
-        action="append",
-        default=[],
-        metavar="URL",
-        help="vehicle K's link, once per vehicle in order (default udpin:127.0.0.1:14560+K); "
-        "or once as udpout:HOST:PORT for one ground-station port for all",
-    )
-    parser.add_argument(
-        "--speedup", type=float, default=1.0, metavar="K", help="simulated time runs K x faster"
-    )
-    parser.add_argument("--firmware", default="ardupilot", choices=["ardupilot", "px4"])
-    parser.add_argument(
-        "--loss", type=float, default=0.0, metavar="P", help="drop each message with probability P"
-    )
-    parser.add_argument(
-        "--mute-after",
-        type=float,
-        metavar="S",
-        help="every vehicle falls silent after S simulated seconds (it flies on)",
-    )
-    parser.add_argument(
-        "--mute-for",
-        type=float,
-        metavar="S",
-        help="with --mute-after: the vehicles are heard again after S simulated seconds",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the --loss draws")
-    parser.add_argument(
-        "--telemetry-hz",
-        type=float,
-        default=4.0,
-        metavar="HZ",
-        help="GLOBAL_POSITION_INT rate in simulated time (default 4)",
-    )
-    parser.add_argument(
-        "--signing-key",
-        metavar="FILE",
-        help="require MAVLink 2 signing with the key in FILE (64 hex digits, mode 600), as "
-        "ArduPilot does once a key is set: unsigned and wrongly signed messages are ignored",
-    )
-
-
 def run_sim(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     """``ftpgcs sim``: start the fleet, print one line per vehicle, run until Ctrl-C/SIGTERM.
 
-    Options (``add_sim_arguments`` declares them):
+    Options (``ftpgcs sim``'s, declared in ftpgcs/cli/demo.py):
       --vehicles M          copters, system ids 1..M (default 1)
       --home LAT,LON,ALT    where they boot; ALT in metres AMSL (required)
       --listen URL          repeatable: vehicle K's link, in order; default
