@@ -38,7 +38,7 @@ from ftpgcs.items import (
 )
 from ftpgcs.planning.corners import cut_corners
 from ftpgcs.planning.evaluate import Evaluation, evaluate
-from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s
+from ftpgcs.planning.flight_time import AutopilotParams, WindSweep, expected_time_s, wind_sweep
 from ftpgcs.planning.flown import fit_stops
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point, VehiclePlan
 from ftpgcs.planning.problem import Fleet, FlightRules, Problem
@@ -65,6 +65,7 @@ __all__ = [
     "replan_missions",
     "robust_check",
     "scenario_missions",
+    "with_wind_sweep",
 ]
 
 
@@ -201,6 +202,11 @@ class FleetMissions:
     pass-by waypoint cut by the acceptance radius. Every sensor is collected in it."""
     params: AutopilotParams
     """The firmware's parameters these missions were built and checked with."""
+    legs: tuple[tuple[Leg, ...], ...]
+    """Each mission as written, as the legs its expected time is flown on."""
+    wind_sweep: WindSweep | None = None
+    """The longest expected mission in still air, in the plan's wind and from every direction
+    at that speed (``with_wind_sweep``); None: not asked for, or still air."""
 
     @property
     def mission_time_s(self) -> tuple[float, ...]:
@@ -333,7 +339,26 @@ def build_missions(
         )
         for legs in final
     )
-    return FleetMissions(tuple(missions), result, expected, robust_result, params)
+    return FleetMissions(
+        tuple(missions), result, expected, robust_result, params, tuple(map(tuple, final))
+    )
+
+
+def with_wind_sweep(missions: FleetMissions, problem: Problem) -> FleetMissions:
+    """``missions`` (built for ``problem``) with their ``wind_sweep``: what the longest would
+    take in still air and in the problem's wind from each direction. Unchanged in a calm."""
+    if problem.wind.calm:
+        return missions
+    fleet = problem.fleet
+    sweep = wind_sweep(
+        missions.legs,
+        missions.params,
+        fleet.horizontal_speed_m_s,
+        fleet.vertical_speed_m_s,
+        problem.wind,
+        [s.id for s in problem.sensors],
+    )
+    return replace(missions, wind_sweep=sweep)
 
 
 def scenario_missions(scenario: Scenario, plan: FlightPlan, firmware: Firmware) -> FleetMissions:

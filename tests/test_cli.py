@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import struct
 import subprocess
 import sys
@@ -13,6 +14,7 @@ import pytest
 from ftpgcs.cli import build_parser, main
 from ftpgcs.formats.plan_json import read_plan
 from ftpgcs.planning.evaluate import evaluate
+from ftpgcs.planning.wind import Wind
 from ftpgcs.scenario import load_scenario
 
 DATA = Path(__file__).parent / "data"
@@ -110,6 +112,96 @@ def test_plan_whose_picture_fails_says_so_and_writes_nothing(
     err = capsys.readouterr().err
     assert "ftpgcs: error: plan.png and plan.geojson could not be made: MemoryError" in err
     assert not out.exists()  # no file at all, not the missions without their picture
+
+
+WIND_LINE = re.compile(
+    r"^wind: 8 m/s from 250 deg \(gusts 9 m/s\): longest mission (\d+\.\d) s expected; in "
+    r"still air (\d+\.\d) s; from the worst direction \((\d+) deg\) (\d+\.\d) s(.*)$",
+    re.MULTILINE,
+)
+
+
+def _windy(tmp_path: Path, tables: str) -> Path:
+    head, tail = (DATA / "small.toml").read_text().split("[[sensors]]", 1)
+    path = tmp_path / "windy.toml"
+    path.write_text(head + tables + "\n\n[[sensors]]" + tail)
+    return path
+
+
+def _longest_expected_s(out: Path, wind: Wind) -> float:
+    """The missions as written in ``out``, read back and flown by expected_time_s."""
+    from ftpgcs.autopilots import autopilot
+    from ftpgcs.formats.waypoints import read_waypoints
+    from ftpgcs.items import Firmware
+    from ftpgcs.mission import mission_legs
+    from ftpgcs.planning.flight_time import expected_time_s
+
+    scenario = load_scenario(out / "scenario.toml")
+    fleet, ids = scenario.problem.fleet, [s.id for s in scenario.problem.sensors]
+    times = []
+    for k in (1, 2):
+        mission = read_waypoints(out / f"vehicle-{k}.waypoints", Firmware.ARDUPILOT, k)
+        legs = mission_legs(mission, scenario.frame, scenario.problem).legs
+        p, v, h = (
+            autopilot("ardupilot").defaults,
+            fleet.horizontal_speed_m_s,
+            fleet.vertical_speed_m_s,
+        )
+        times.append(expected_time_s(legs, p, v, h, wind, ids))
+    return max(times)
+
+
+def test_plan_prints_the_wind_and_the_time_in_still_air_and_from_the_worst_direction(
+    tmp_path: Path, capsys
+) -> None:
+    wind = Wind(8.0, 250.0, 9.0)
+    path = _windy(tmp_path, "[wind]\nspeed_m_s = 8\nfrom_deg = 250\ngust_m_s = 9")
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--out", str(out)]) == 0
+    found = WIND_LINE.search(capsys.readouterr().out)
+    assert found is not None
+    planned, still, worst_deg, worst = (float(g) for g in found.groups()[:4])
+    # Each number is the missions as written, flown by expected_time_s in that wind.
+    assert planned == round(_longest_expected_s(out, wind), 1)
+    assert still == round(_longest_expected_s(out, Wind()), 1)
+    assert worst == round(_longest_expected_s(out, Wind(8.0, worst_deg, 9.0)), 1)
+    assert worst_deg % 10 == 0 and found.group(5) == ""
+    assert still < planned <= worst
+    # No direction on the 10-degree round is worse than the one named.
+    for deg in range(0, 360, 10):
+        assert _longest_expected_s(out, Wind(8.0, float(deg), 9.0)) <= worst + 0.05
+    doc = json.loads((out / "plan.json").read_text())
+    assert max(v["expected_flight_time_s"] for v in doc["vehicles"]) == pytest.approx(
+        planned, abs=0.05
+    )
+    section = doc["wind"]
+    assert (section["speed_m_s"], section["from_deg"], section["gust_m_s"]) == (8.0, 250.0, 9.0)
+    assert section["worst_from_deg"] == worst_deg
+    assert section["worst_longest_expected_flight_time_s"] == pytest.approx(worst, abs=0.05)
+    assert section["still_air_longest_expected_flight_time_s"] == pytest.approx(still, abs=0.05)
+    assert len(section["by_direction"]) == 36  # 250 is on the 10-degree round
+
+
+def test_plan_says_when_the_worst_direction_breaks_the_endurance(tmp_path: Path, capsys) -> None:
+    # Planned 722.5 s in the wind from 250 deg, 856.6 s from the worst direction.
+    tables = (
+        "[wind]\nspeed_m_s = 8\nfrom_deg = 250\ngust_m_s = 9\n\n[limits]\nmax_flight_time_s = 800"
+    )
+    assert main(["plan", str(_windy(tmp_path, tables)), "--out", str(tmp_path / "out")]) == 0
+    found = WIND_LINE.search(capsys.readouterr().out)
+    assert found is not None and float(found.group(4)) > 800
+    assert found.group(5) == ", beyond limits.max_flight_time_s (800 s)"
+
+
+def test_plan_without_a_wind_prints_no_wind_and_writes_none(tmp_path: Path, capsys) -> None:
+    printed = []
+    for name, tables in (("none", ""), ("calm", "[wind]\nspeed_m_s = 0")):
+        out = tmp_path / name
+        assert main(["plan", str(_windy(tmp_path, tables)), "--out", str(out)]) == 0
+        printed.append(capsys.readouterr().out.replace(str(out), "OUT"))
+        assert "wind" not in json.loads((out / "plan.json").read_text())
+    assert not any(line.startswith("wind") for line in printed[0].splitlines())
+    assert printed[1] == printed[0]
 
 
 def test_check_says_whether_mission_files_collect_everything(tmp_path: Path, capsys) -> None:

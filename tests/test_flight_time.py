@@ -8,7 +8,7 @@ import pytest
 
 from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import ScenarioError
-from ftpgcs.mission import Firmware, build_missions
+from ftpgcs.mission import Firmware, build_missions, with_wind_sweep
 from ftpgcs.planning.flight_time import expected_time_s, profile_time_s
 from ftpgcs.planning.plan import Leg, LegKind
 from ftpgcs.scenario import load_scenario
@@ -160,6 +160,17 @@ def test_the_missions_expected_times_are_flown_in_the_scenarios_wind(tmp_path: P
     for calm_s, wind_s in zip(still.expected_time_s, blown.expected_time_s, strict=True):
         # 8 m/s against a copter of at most 9.8 m/s airspeed: far longer, not without end.
         assert calm_s * 1.2 < wind_s < calm_s * 5
+    # The legs kept with the missions are the ones those times are flown on.
+    params, fleet = blown.params, windy.problem.fleet
+    ids = [s.id for s in windy.problem.sensors]
+    for legs, wind_s in zip(blown.legs, blown.expected_time_s, strict=True):
+        v, h = fleet.horizontal_speed_m_s, fleet.vertical_speed_m_s
+        assert expected_time_s(legs, params, v, h, windy.wind, ids) == wind_s
+    assert blown.wind_sweep is None  # asked for by `ftpgcs plan` only (with_wind_sweep)
+    swept = with_wind_sweep(blown, windy.problem).wind_sweep
+    assert swept is not None and swept.planned_s == max(blown.expected_time_s)
+    assert swept.still_air_s == max(still.expected_time_s)
+    assert with_wind_sweep(still, today.problem) is still  # still air: nothing to sweep
 
 
 def test_a_wind_beyond_the_copter_is_refused_before_anything_is_written(

@@ -9,7 +9,7 @@ import pytest
 
 from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import InputError, ScenarioError
-from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s, leg_time_s
+from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s, leg_time_s, wind_sweep
 from ftpgcs.planning.plan import Leg, LegKind
 from ftpgcs.planning.wind import (
     STILL_AIR,
@@ -230,3 +230,95 @@ def test_the_sideslip_term_changes_cross_wind_legs_only() -> None:
         head_on, p, 8.0, 2.0, wind
     )
     assert expected_time_s(_tour(), q, 8.0, 2.0) == expected_time_s(_tour(), p, 8.0, 2.0)
+
+
+# --- the plan's wind turned through every direction ----------------------------------------------
+
+
+def _turned(legs: list[Leg], deg: float) -> list[Leg]:
+    """``legs`` turned ``deg`` anticlockwise about the base (off the 10-degree grid)."""
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+
+    def turn(q: tuple[float, float, float]) -> tuple[float, float, float]:
+        return (c * q[0] - s * q[1], s * q[0] + c * q[1], q[2])
+
+    return [replace(leg, start=turn(leg.start), end=turn(leg.end)) for leg in legs]
+
+
+def _longest(legs: list[list[Leg]], p: AutopilotParams, wind: Wind) -> float:
+    return max(expected_time_s(v, p, 8.0, 2.0, wind, IDS) for v in legs)
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_the_sweep_is_expected_time_s_in_each_wind(firmware: str) -> None:
+    p = autopilot(firmware).defaults
+    fleet = [_tour(), _tour(reverse=True)]
+    wind = Wind(6.0, 255.0, 8.0)
+    sweep = wind_sweep(fleet, p, 8.0, 2.0, wind, IDS)
+    assert sweep.planned_s == _longest(fleet, p, wind)
+    assert sweep.still_air_s == _longest(fleet, p, STILL_AIR)
+    # Every 10 degrees, and the plan's own 255 among them.
+    assert [d.from_deg for d in sweep.directions] == sorted([*range(0, 360, 10), 255])
+    for d in sweep.directions:
+        assert d.longest_s == _longest(fleet, p, Wind(6.0, d.from_deg, 8.0))
+    assert sweep.refused == ()
+    times = [d.longest_s for d in sweep.directions if d.longest_s is not None]
+    assert sweep.worst.longest_s == max(times)
+    # A wind slows every leg it touches: still air is the quickest, the worst the slowest.
+    assert sweep.still_air_s < min(times) <= sweep.planned_s <= max(times)
+    assert sweep.worst.from_deg == 90.0  # the 1000 m leg east flown into it
+
+
+def test_the_worst_direction_is_the_max_over_directions() -> None:
+    p = autopilot("ardupilot").defaults
+    fleet = [_turned(_tour(), 23.0), _turned(_tour(reverse=True), 23.0)]
+    wind = Wind(6.0, 255.0, 8.0)
+    coarse = wind_sweep(fleet, p, 8.0, 2.0, wind, IDS)
+    fine = wind_sweep(fleet, p, 8.0, 2.0, wind, IDS, step_deg=1.0)
+    brute = {deg: _longest(fleet, p, Wind(6.0, float(deg), 8.0)) for deg in range(360)}
+    worst_deg = max(brute, key=lambda deg: brute[deg])
+    assert (fine.worst.from_deg, fine.worst.longest_s) == (worst_deg, brute[worst_deg])
+    assert worst_deg == 67  # the long leg, turned to 67 deg, flown into the wind
+    # Off the 10-degree grid the sweep finds a direction within 0.1 % of the true worst.
+    assert coarse.worst.longest_s is not None
+    assert 0.999 * brute[worst_deg] < coarse.worst.longest_s <= brute[worst_deg]
+
+
+def test_a_direction_it_cannot_be_flown_from_is_said_not_raised() -> None:
+    # One way east to s1, in a wind at the cap (the only wind the triangle flies from one
+    # side and not the other): with the wind behind it flies; head-on it makes no headway.
+    legs = [
+        Leg(LegKind.TAKEOFF, (0, 0, 0), (0, 0, 30)),
+        Leg(LegKind.TRANSIT, (0, 0, 30), (500, 0, 30)),
+        Leg(LegKind.HOVER, (500, 0, 30), (500, 0, 30), hover_s=5.0, sensor=0),
+        Leg(LegKind.LAND, (500, 0, 30), (500, 0, 0)),
+    ]
+    wind = Wind(12.0, 270.0)
+    sweep = wind_sweep([legs], _capped(12.0), 8.0, 2.0, wind, IDS)
+    assert sweep.planned_s == expected_time_s(legs, _capped(12.0), 8.0, 2.0, wind)
+    by_deg = {d.from_deg: d for d in sweep.directions}
+    assert by_deg[90.0].longest_s is None
+    assert by_deg[90.0].refusal == (
+        "sensor 's1': it cannot be reached against a 12 m/s wind from 90 deg: the copter holds "
+        "at most 12.0 m/s airspeed"
+    )
+    assert by_deg[90.0] in sweep.refused
+    # A tail wind part (from 190 to 350 deg): flown, and the worst is one of them.
+    tail = [by_deg[float(deg)] for deg in range(190, 360, 10)]
+    assert all(d.longest_s is not None for d in tail)
+    assert sweep.worst.longest_s == max(d.longest_s or 0.0 for d in sweep.directions)
+    assert sweep.worst not in sweep.refused
+    # As `ftpgcs plan` says it: the worst flown, then where it cannot be flown and why.
+    from ftpgcs.cli.plan import wind_lines
+
+    flown, refused = wind_lines(sweep)
+    worst = sweep.worst
+    assert flown.endswith(
+        f"from the worst direction it can be flown from ({worst.from_deg:g} deg) "
+        f"{worst.longest_s:.1f} s"
+    )
+    where = ", ".join(f"{d.from_deg:g}" for d in sweep.refused)
+    assert refused == f"wind: from {where} deg it cannot be flown: {sweep.refused[0].refusal}"
+    assert "90" in where.split(", ")  # head-on: refused whatever the rounding
+    with pytest.raises(ScenarioError):  # the plan's own wind is refused, as a plan in it is
+        wind_sweep([legs], _capped(12.0), 8.0, 2.0, Wind(12.0, 90.0), IDS)

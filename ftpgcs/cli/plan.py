@@ -13,10 +13,12 @@ from ftpgcs.cli.options import (
     FIRMWARES,
     link_options,
     replan_options,
+    wind_tolerance_option,
 )
 from ftpgcs.errors import InputError
 
 if TYPE_CHECKING:
+    from ftpgcs.planning.flight_time import WindSweep
     from ftpgcs.planning.plan import FlightPlan
     from ftpgcs.planning.problem import Problem
 
@@ -50,6 +52,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="with --watch: give up after S seconds (default: 2 x longest mission + 300)",
     )
     replan_options(p)
+    wind_tolerance_option(p)
     p.set_defaults(func=run_plan)
 
 
@@ -95,12 +98,33 @@ def plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
     return "\n".join(lines)
 
 
+def wind_lines(sweep: WindSweep, endurance_s: float | None = None) -> list[str]:
+    """The wind the plan was made for, and its longest mission in it, in still air and from
+    the worst direction at the same speed (past ``endurance_s``, it says so)."""
+    wind, worst = sweep.wind, sweep.worst
+    gust = "" if wind.gust_m_s is None else f" (gusts {wind.gust_m_s:g} m/s)"
+    which = "the worst direction it can be flown from" if sweep.refused else "the worst direction"
+    worst_s = worst.longest_s or 0.0
+    over = ""
+    if endurance_s is not None and worst_s > endurance_s:
+        over = f", beyond limits.max_flight_time_s ({endurance_s:g} s)"
+    lines = [
+        f"wind: {wind.speed_m_s:g} m/s from {wind.from_deg:g} deg{gust}: longest mission "
+        f"{sweep.planned_s:.1f} s expected; in still air {sweep.still_air_s:.1f} s; from "
+        f"{which} ({worst.from_deg:g} deg) {worst_s:.1f} s{over}"
+    ]
+    if sweep.refused:
+        where = ", ".join(f"{d.from_deg:g}" for d in sweep.refused)
+        lines.append(f"wind: from {where} deg it cannot be flown: {sweep.refused[0].refusal}")
+    return lines
+
+
 def run_plan(args: argparse.Namespace) -> int:
     from ftpgcs.console import StageBar
     from ftpgcs.formats.bundle import write_outputs
     from ftpgcs.formats.plan_files import PlanFilesProcess
     from ftpgcs.limits import check_limits, replanner
-    from ftpgcs.mission import Firmware, planning_problem, scenario_missions
+    from ftpgcs.mission import Firmware, planning_problem, scenario_missions, with_wind_sweep
     from ftpgcs.planning.progress import reporting
     from ftpgcs.planning.solve import plan
     from ftpgcs.scenario import load_scenario
@@ -119,6 +143,7 @@ def run_plan(args: argparse.Namespace) -> int:
         plan_files.send(scenario, result)
         missions = scenario_missions(scenario, result, firmware)
         check_limits(scenario, missions, replanner(scenario, firmware, args.algorithm))
+        missions = with_wind_sweep(missions, scenario.problem)
         written = write_outputs(out, scenario, result, missions, plan_files.files)
     print(plan_table(result, scenario.problem, scenario.name))
     times = ", ".join(f"{t:.1f}" for t in missions.mission_time_s)
@@ -134,6 +159,8 @@ def run_plan(args: argparse.Namespace) -> int:
         "and landing): "
         f"{expected} s"
     )
+    if missions.wind_sweep is not None:
+        print("\n".join(wind_lines(missions.wind_sweep, scenario.limits.max_flight_time_s)))
     print(f"wrote {len(written)} files to {out}/: " + " ".join(p.name for p in written))
     if not args.upload:
         if args.start or args.watch:

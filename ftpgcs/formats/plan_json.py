@@ -9,6 +9,7 @@ from typing import Any
 from ftpgcs.errors import InputError
 from ftpgcs.formats.json_text import dumps_indented
 from ftpgcs.mission import FleetMissions
+from ftpgcs.planning.flight_time import WindSweep
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, VehiclePlan
 from ftpgcs.planning.problem import Problem
 
@@ -25,6 +26,26 @@ def _leg_json(leg: Leg, problem: Problem) -> dict[str, Any]:
         "duration_s": leg.duration_s(problem.fleet),
         "hover_s": float(leg.hover_s),
         "sensor": None if leg.sensor is None else problem.sensors[leg.sensor].id,
+    }
+
+
+def _wind_json(sweep: WindSweep) -> dict[str, Any]:
+    """The wind planned for, and the longest expected mission in it, in still air and from
+    each direction at the same speed (null where it cannot be flown, with the reason)."""
+    wind = sweep.wind
+    return {
+        "speed_m_s": wind.speed_m_s,
+        "from_deg": wind.from_deg,
+        "gust_m_s": wind.gust_m_s,
+        "longest_expected_flight_time_s": sweep.planned_s,
+        "still_air_longest_expected_flight_time_s": sweep.still_air_s,
+        "worst_from_deg": sweep.worst.from_deg,
+        "worst_longest_expected_flight_time_s": sweep.worst.longest_s,
+        "by_direction": [
+            {"from_deg": d.from_deg, "longest_expected_flight_time_s": d.longest_s}
+            | ({} if d.refusal is None else {"cannot_be_flown": d.refusal})
+            for d in sweep.directions
+        ],
     }
 
 
@@ -108,6 +129,8 @@ def plan_to_json(
             "expected_flight_time_s": "the mission as the firmware flies it (compare flights "
             "with this)",
         }
+        if missions.wind_sweep is not None:
+            doc["wind"] = _wind_json(missions.wind_sweep)
     return doc
 
 

@@ -31,6 +31,8 @@ ground speed along it for the commanded v and the firmware's max_airspeed_m_s, a
 wind; corners and stops keep their still-air form at that leg's speed. A leg or a held hover
 that cannot be flown at the gust is refused (ScenarioError naming the sensor). Vertical legs,
 take-off and landing are as in still air; a calm wind leaves every time as it was.
+``wind_sweep`` turns a plan's wind through every direction at the same speed, for the plan's
+longest mission in still air, in its wind, and from the worst direction.
 """
 
 from __future__ import annotations
@@ -384,3 +386,89 @@ def expected_time_s(
     in ``wind`` (still air by default)."""
     times = leg_times_s(legs, params, horizontal_speed_m_s, vertical_speed_m_s, wind, sensor_ids)
     return sum(times)
+
+
+@dataclass(frozen=True)
+class DirectionTime:
+    """A fleet's longest expected mission in a wind from one direction."""
+
+    from_deg: float
+    longest_s: float | None
+    """None: some leg or hover cannot be flown in that wind (``refusal`` says which, why)."""
+    refusal: str | None = None
+
+
+@dataclass(frozen=True)
+class WindSweep:
+    """A fleet's missions flown in still air, in the plan's wind, and in a wind of the same
+    speed and gust from each direction in turn (``directions``, by from_deg, the plan's own
+    among them)."""
+
+    wind: Wind
+    still_air_s: float
+    planned_s: float
+    """The longest mission in the plan's wind: the largest expected_flight_time_s."""
+    directions: tuple[DirectionTime, ...]
+
+    @property
+    def refused(self) -> tuple[DirectionTime, ...]:
+        """The directions from which some leg or hover cannot be flown."""
+        return tuple(d for d in self.directions if d.longest_s is None)
+
+    @property
+    def worst(self) -> DirectionTime:
+        """The direction that makes the longest mission longest, among those it can be
+        flown from (the plan's own is one: it was refused otherwise); the first on a tie."""
+        flown = [d for d in self.directions if d.longest_s is not None]
+        return max(flown, key=lambda d: d.longest_s or 0.0)
+
+
+def sweep_directions_deg(own_deg: float, step_deg: float = 10.0) -> tuple[float, ...]:
+    """Every ``step_deg`` round the compass from 0, plus ``own_deg``, in order.
+
+    >>> sweep_directions_deg(255.0, 90.0)
+    (0.0, 90.0, 180.0, 255.0, 270.0)
+    """
+    if not 0 < step_deg <= 360:
+        raise ValueError(f"step_deg must be in (0, 360], got {step_deg!r}")
+    grid = {k * step_deg for k in range(math.ceil(360.0 / step_deg - 1e-9))}
+    return tuple(sorted(grid | {own_deg}))
+
+
+def wind_sweep(
+    legs: Sequence[Sequence[Leg]],
+    params: AutopilotParams,
+    horizontal_speed_m_s: float,
+    vertical_speed_m_s: float,
+    wind: Wind,
+    sensor_ids: Sequence[str] = (),
+    step_deg: float = 10.0,
+) -> WindSweep:
+    """The longest of the vehicles' ``legs`` (one sequence per mission) as ``expected_time_s``
+    flies them in still air, in ``wind``, and in ``wind`` turned to blow from each of
+    ``sweep_directions_deg(wind.from_deg, step_deg)``. A direction in which a leg or a hover
+    cannot be flown is kept with its reason, not raised; ``wind`` itself raises (a plan in
+    it is refused before this is asked)."""
+
+    def longest_s(air: Wind) -> float:
+        return max(
+            (
+                expected_time_s(
+                    vehicle, params, horizontal_speed_m_s, vertical_speed_m_s, air, sensor_ids
+                )
+                for vehicle in legs
+            ),
+            default=0.0,
+        )
+
+    planned = longest_s(wind)
+    directions = []
+    for from_deg in sweep_directions_deg(wind.from_deg, step_deg):
+        if from_deg == wind.from_deg:
+            directions.append(DirectionTime(from_deg, planned))
+            continue
+        try:
+            directions.append(DirectionTime(from_deg, longest_s(replace(wind, from_deg=from_deg))))
+        except ScenarioError as refused:
+            directions.append(DirectionTime(from_deg, None, str(refused)))
+    return WindSweep(wind, longest_s(STILL_AIR), planned, tuple(directions))
