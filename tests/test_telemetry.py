@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ftpgcs.autopilots import mode_name
 from ftpgcs.cli import main as cli_main
 from ftpgcs.geodesy import LocalFrame
 from ftpgcs.link.connection import LinkUrl
@@ -24,11 +25,11 @@ from ftpgcs.link.transport import Message, encoder, mavlink
 from ftpgcs.mission import Firmware, MavCmd, MavFrame, Mission, MissionItem, deg_e7
 from ftpgcs.planning.radio import leg_data
 from ftpgcs.telemetry.logs import CSV_COLUMNS
-from ftpgcs.telemetry.monitor import GIVE_UP_SILENT_S, Monitor
+from ftpgcs.telemetry.monitor import GIVE_UP_SILENT_S, STREAM_RATES_HZ, Monitor
 from ftpgcs.telemetry.plan_dir import load_plan
 from ftpgcs.telemetry.planned import ALT_TOLERANCE_M, DataTally, PlannedFleet, PlannedVehicle
 from ftpgcs.telemetry.session import watch
-from ftpgcs.telemetry.state import Phase, VehicleState, mode_name
+from ftpgcs.telemetry.state import Phase, VehicleState
 from ftpgcs.telemetry.view import STATUS_SHOWN_S, LiveView, render, status_line
 
 DATA = Path(__file__).parent / "data"
@@ -1128,7 +1129,7 @@ def test_monitor_over_a_loopback_link_asks_for_telemetry_and_logs_it(
             monitor.attach(links)
             requested: set[int] = set()
             deadline = time.monotonic() + 10.0
-            while time.monotonic() < deadline and len(requested) < 5:
+            while time.monotonic() < deadline and len(requested) < len(STREAM_RATES_HZ):
                 vehicle.mav.send(heartbeat(ARDU, 4, armed=False))
                 monitor.poll()
                 while (m := vehicle.recv_match(type="COMMAND_LONG", timeout=0.1)) is not None:
@@ -1137,7 +1138,8 @@ def test_monitor_over_a_loopback_link_asks_for_telemetry_and_logs_it(
             summary = monitor.finish()
     finally:
         vehicle.close()
-    assert mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT in requested and len(requested) == 5
+    assert mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT in requested
+    assert requested == {message_id for message_id, _ in STREAM_RATES_HZ}
     assert summary.vehicles[1].heard and summary.vehicles[1].mode == "GUIDED"
     assert not summary.vehicles[0].heard
     jsonl = (tmp_path / "log" / "vehicle-2.jsonl").read_text().splitlines()

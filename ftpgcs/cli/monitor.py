@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ftpgcs.cli.options import replan_options, signing_option
+from ftpgcs.cli.options import replan_options, signing_option, wind_tolerance_option
 from ftpgcs.errors import FtpgcsError, InputError
 
 
@@ -24,6 +24,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     mon.add_argument("--timeout", type=float, help="seconds (default: 2 x longest + 300)")
     signing_option(mon)
     replan_options(mon)
+    wind_tolerance_option(mon)
     mon.set_defaults(func=run_monitor)
 
 
@@ -44,6 +45,7 @@ def run_monitor(args: argparse.Namespace) -> int:
     from ftpgcs.telemetry.logs import check_plan_log_dir, default_log_dir
     from ftpgcs.telemetry.plan_dir import default_timeout_s, load_plan
     from ftpgcs.telemetry.session import open_monitor
+    from ftpgcs.telemetry.wind_watch import check_wind_tolerance
 
     try:
         plan_dir = Path(args.plan)
@@ -53,12 +55,19 @@ def run_monitor(args: argparse.Namespace) -> int:
         timeout_s = args.timeout if args.timeout is not None else default_timeout_s(plan)
         if timeout_s <= 0:
             raise InputError(f"--timeout {timeout_s:g}: must be > 0 seconds")
+        wind_tolerance_m_s = check_wind_tolerance(args.wind_tolerance)
         check_plan_log_dir(log_dir, plan)  # before a link is opened
         signing = signing_key_option(getattr(args, "signing_key", None))
         with FleetLinks(targets, signing=signing) as links:
             lost_after_s = args.lost_after if getattr(args, "replan", False) else None
             monitor = open_monitor(
-                plan_dir, targets, links, log_dir, plan=plan, lost_after_s=lost_after_s
+                plan_dir,
+                targets,
+                links,
+                log_dir,
+                plan=plan,
+                lost_after_s=lost_after_s,
+                wind_tolerance_m_s=wind_tolerance_m_s,
             )
             where = ", ".join(f"{t.vehicle}: sysid {t.sysid} on {t.url}" for t in targets)
             print(

@@ -1,4 +1,4 @@
-"""Options that several commands share: the link, signing and re-planning flags."""
+"""Options that several commands share: the link, signing, re-planning and watching flags."""
 
 from __future__ import annotations
 
@@ -22,6 +22,10 @@ DEFAULT_LOST_AFTER_S = 15.0
 Repeated here so that building the parser (``ftpgcs plan`` does every time) does not import
 the watcher; tests/test_cli.py holds the two equal.
 """
+
+DEFAULT_WIND_TOLERANCE_M_S = 3.0
+"""--wind-tolerance's default: ``ftpgcs.telemetry.wind_watch.DEFAULT_WIND_TOLERANCE_M_S``,
+repeated for the same reason; tests/test_wind_watch.py holds the two equal."""
 
 
 def link_options(
@@ -68,6 +72,17 @@ def lost_after_option(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="with re-planning: a copter silent this long is out "
         f"(default {DEFAULT_LOST_AFTER_S:g} s)",
+    )
+
+
+def wind_tolerance_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--wind-tolerance",
+        type=float,
+        default=DEFAULT_WIND_TOLERANCE_M_S,
+        metavar="M_S",
+        help="while watching: say when a copter's measured wind departs from the plan's by "
+        f"more than this, as vectors (default {DEFAULT_WIND_TOLERANCE_M_S:g} m/s)",
     )
 
 

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ftpgcs.cli.options import FIRMWARES, link_options
+from ftpgcs.cli.options import DEFAULT_WIND_TOLERANCE_M_S, FIRMWARES, link_options
 from ftpgcs.errors import InputError
 
 if TYPE_CHECKING:
@@ -42,8 +42,18 @@ def run_upload(args: argparse.Namespace) -> int:
     return upload_missions(args, missions, firmware, float(takeoff))
 
 
+def _wind_tolerance_m_s(args: argparse.Namespace) -> float:
+    # `plan` gives --wind-tolerance with --watch; a caller without the option watches at the
+    # default.
+    return float(getattr(args, "wind_tolerance", DEFAULT_WIND_TOLERANCE_M_S))
+
+
 def _check_options(args: argparse.Namespace, missions: list[Mission], signing: object) -> None:
     """Refuse option combinations before any link is opened."""
+    if getattr(args, "watch", False):
+        from ftpgcs.telemetry.wind_watch import check_wind_tolerance
+
+        check_wind_tolerance(_wind_tolerance_m_s(args))
     mavsdk = args.backend == "mavsdk"
     if mavsdk and signing is not None:
         raise InputError("--signing-key needs the pymavlink backend (MAVSDK's does not sign)")
@@ -113,7 +123,14 @@ def upload_missions(
                 # Listening before the start, so that the take-off is in the logs.
                 log_dir = Path(args.log) if args.log else None
                 lost_after_s = args.lost_after if getattr(args, "replan", False) else None
-                monitor = open_monitor(plan_dir, targets, links, log_dir, lost_after_s=lost_after_s)
+                monitor = open_monitor(
+                    plan_dir,
+                    targets,
+                    links,
+                    log_dir,
+                    lost_after_s=lost_after_s,
+                    wind_tolerance_m_s=_wind_tolerance_m_s(args),
+                )
             outcomes = upload_fleet(
                 targets,
                 missions,

@@ -64,6 +64,7 @@ from ftpgcs.telemetry.plan_dir import PLAN_FILES
 from ftpgcs.telemetry.planned import PlannedFleet
 from ftpgcs.telemetry.state import HANDLED_TYPES
 
+# HANDLED_TYPES holds WIND and WIND_COV (the wind watch's), so the jsonl keeps them.
 LOGGED_TYPES = HANDLED_TYPES | {"COMMAND_ACK", "MISSION_ACK", "HOME_POSITION"}
 CSV_COLUMNS = (
     "wall_s",

@@ -64,6 +64,10 @@ STREAM_RATES_HZ = (
     (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1.0),
     (mavlink.MAVLINK_MSG_ID_SYS_STATUS, 1.0),
     (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 0.5),
+    # The wind watch's: ArduPilot's WIND is in its EXTRA3 stream, which it sends only at the
+    # rate asked for; PX4 streams WIND_COV itself, ArduPilot does not have it (a refused ask).
+    (mavlink.MAVLINK_MSG_ID_WIND, 1.0),
+    (mavlink.MAVLINK_MSG_ID_WIND_COV, 1.0),
 )
 
 

@@ -2,8 +2,9 @@
 
 A monitor (monitor.py) publishes; here it is given its subscribers, in the order they hear
 each event: the log files (logs.py), the re-planner when asked for (replanning.py), the
-terminal (view.py) and the summary printed at the end (summary.py). A new subscriber (the
-web map, the wind watch, the receipts ledger) is one new file, subscribed here.
+wind watch (wind_watch.py), the terminal (view.py) and the summary printed at the end
+(summary.py). A new subscriber (the web map, the receipts ledger) is one new file, subscribed
+here.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from ftpgcs.telemetry.replanning import InFlightReplanner
 from ftpgcs.telemetry.state import SILENT_S
 from ftpgcs.telemetry.summary import SummaryPrinter
 from ftpgcs.telemetry.view import TerminalView
+from ftpgcs.telemetry.wind_watch import DEFAULT_WIND_TOLERANCE_M_S, WindWatch
 
 
 def watch(
@@ -41,15 +43,20 @@ def watch(
     sleep: Callable[[float], None] = time.sleep,
     silent_after_s: float = SILENT_S,
     give_up_silent_s: float = GIVE_UP_SILENT_S,
+    wind_tolerance_m_s: float = DEFAULT_WIND_TOLERANCE_M_S,
 ) -> Monitor:
     """A monitor of ``plan`` that logs to ``log_dir`` (with copies of ``plan_dir``'s files),
-    shows the flight and its summary on ``out`` (default: stdout) while it ``run``s, and, with
-    ``replanner``, re-plans for the copters that drop out. Not yet listening: ``attach`` it.
+    shows the flight and its summary on ``out`` (default: stdout) while it ``run``s, says when
+    a vehicle's measured wind departs from the plan's by more than ``wind_tolerance_m_s``, and,
+    with ``replanner``, re-plans for the copters that drop out. Not yet listening: ``attach`` it.
 
-    InputError for a ``log_dir`` that cannot be written or already holds a flight log.
+    InputError for a ``log_dir`` that cannot be written or already holds a flight log, or a
+    tolerance that is not > 0.
     """
     out = out if out is not None else sys.stdout
     publisher = Publisher()
+    # Before the monitor, which makes the log directory: a bad tolerance leaves no trace.
+    wind_watch = WindWatch(plan.problem.wind, publisher.publish, wind_tolerance_m_s)
     monitor = Monitor(
         plan,
         targets,
@@ -66,6 +73,7 @@ def watch(
     publisher.subscribe(logs)
     if replanner is not None:
         replanner.attach(monitor, publisher)
+    publisher.subscribe(wind_watch)
     publisher.subscribe(TerminalView(out, plan))
     publisher.subscribe(SummaryPrinter(out))
     return monitor
@@ -80,6 +88,7 @@ def open_monitor(
     plan: PlannedFleet | None = None,
     lost_after_s: float | None = None,
     clock_scale: float = 1.0,
+    wind_tolerance_m_s: float = DEFAULT_WIND_TOLERANCE_M_S,
 ) -> Monitor:
     """A monitor for the plan in ``plan_dir``, listening on ``links`` from now on; with
     ``lost_after_s``, re-planning for copters that drop out (``clock_scale``: the vehicles'
@@ -97,7 +106,14 @@ def open_monitor(
             plan, links, targets, lost_after_s=lost_after_s, clock_scale=clock_scale
         )
     log_dir = log_dir or default_log_dir(plan_dir)
-    monitor = watch(plan, targets, log_dir, plan_dir=plan_dir, replanner=replanner)
+    monitor = watch(
+        plan,
+        targets,
+        log_dir,
+        plan_dir=plan_dir,
+        replanner=replanner,
+        wind_tolerance_m_s=wind_tolerance_m_s,
+    )
     monitor.attach(links)
     return monitor
 

@@ -116,6 +116,52 @@ _REBOOT_S = 1.0
 
 
 @dataclass(frozen=True)
+class MeasuredWind:
+    """A vehicle's own wind estimate: its speed and where it blows FROM (0 = north, as a
+    forecast and a scenario's ``[wind]`` give it)."""
+
+    speed_m_s: float
+    from_deg: float
+
+    @property
+    def towards_m_s(self) -> tuple[float, float]:
+        """The velocity of the air, east and north metres per second."""
+        bearing = math.radians(self.from_deg)
+        return (-self.speed_m_s * math.sin(bearing), -self.speed_m_s * math.cos(bearing))
+
+    def text(self) -> str:
+        """'9.8 m/s from 245 deg'."""
+        return f"{self.speed_m_s:.1f} m/s from {self.from_deg:.0f} deg"
+
+
+def measured_wind(message: Message) -> MeasuredWind | None:
+    """The wind in an ArduPilot WIND or a PX4 WIND_COV, None for any other message or one
+    whose numbers are not finite (PX4 sends NaN before its estimator has one).
+
+    WIND (ardupilotmega, 168) gives the speed and the direction it comes from, in degrees
+    that ArduPilot computes with atan2 (so -180..180); WIND_COV (common, 231) gives the
+    air's velocity north (wind_x) and east (wind_y), the direction it blows towards.
+    """
+    kind = message.get_type()
+    if kind == "WIND":
+        speed, direction = float(message.speed), float(message.direction)
+        # Exactly 0 is no estimate: ArduCopter without EK3_DRAG_* (copter.parm's case) sends
+        # 0 m/s from -180 all flight, in SITL's 8 m/s wind; a real estimate is never exact.
+        if not (math.isfinite(speed) and math.isfinite(direction)) or speed <= 0:
+            return None
+        return MeasuredWind(speed, direction % 360.0)
+    if kind == "WIND_COV":
+        north, east = float(message.wind_x), float(message.wind_y)
+        if not (math.isfinite(north) and math.isfinite(east)):
+            return None
+        speed = math.hypot(east, north)
+        # From is opposite to towards: the bearing of (-east, -north).
+        from_deg = math.degrees(math.atan2(-east, -north)) % 360.0 if speed > 0 else 0.0
+        return MeasuredWind(speed, from_deg)
+    return None
+
+
+@dataclass(frozen=True)
 class VehicleSnapshot:
     """A vehicle's state at one moment, for the view and the summary (safe to pass on)."""
 
@@ -158,6 +204,8 @@ class VehicleSnapshot:
     """The silences it came back from, oldest first."""
     out: str | None = None
     """Why it is out of the mission (the re-planner's word), or None while it is in it."""
+    wind: MeasuredWind | None = None
+    """Its latest wind estimate (WIND or WIND_COV), None before it sent one."""
 
     @property
     def last_text(self) -> str:
@@ -219,6 +267,7 @@ class VehicleState:
         self.reached_order: list[int] = []
         self.battery_pct: int | None = None
         self.voltage_v: float | None = None
+        self.wind: MeasuredWind | None = None
         self.status: deque[StatusText] = deque(maxlen=STATUS_KEPT)
         self._chunks: dict[int, list[str]] = {}
         self.first_heard_s: float | None = None
@@ -356,6 +405,11 @@ class VehicleState:
         mv = int(message.voltage_battery)
         if 0 < mv < _UINT16_MAX:
             self.voltage_v = mv / 1000.0
+
+    def _wind(self, message: Message, now_s: float) -> None:
+        wind = measured_wind(message)
+        if wind is not None:
+            self.wind = wind
 
     def _battery_status(self, message: Message, now_s: float) -> None:
         if int(message.id) != 0:
@@ -563,6 +617,7 @@ class VehicleState:
                 and not self.landed_and_disarmed
             ),
             gaps=tuple(self.gaps),
+            wind=self.wind,
         )
 
 
@@ -575,5 +630,7 @@ _HANDLERS = {
     "SYS_STATUS": VehicleState._sys_status,
     "BATTERY_STATUS": VehicleState._battery_status,
     "EXTENDED_SYS_STATE": VehicleState._extended_sys_state,
+    "WIND": VehicleState._wind,
+    "WIND_COV": VehicleState._wind,
 }
 HANDLED_TYPES = frozenset(_HANDLERS)

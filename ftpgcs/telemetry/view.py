@@ -23,7 +23,7 @@ STATUS_SHOWN_S = 10.0
 which a sped-up simulation does not speed up), or until a newer one comes; the logs keep all."""
 
 _HEAD = (("veh", 3), ("sysid", 5), ("mode", 12), ("armed", 5), ("item", 7), ("phase", 22))
-_TAIL = (("batt", 4), ("sensors", 16))
+_TAIL = (("batt", 4), ("sensors", 16), ("wind", 8))
 _TIMES_EXPECTED = (("flown/expected", 14), ("paper model", 11))
 _TIMES_PAPER = (("flown/paper model", 17),)
 """For a plan that gives no expected flight time (an older plan.json)."""
@@ -112,6 +112,12 @@ def _sensors(snap: VehicleSnapshot, done: set[int], ids: Sequence[str]) -> str:
     return text
 
 
+def wind_cell(snap: VehicleSnapshot) -> str:
+    """Its latest wind estimate as 'speed@from' ('9.8@245': m/s, from degrees), '' before one."""
+    wind = snap.wind
+    return "" if wind is None else f"{wind.speed_m_s:.1f}@{wind.from_deg:.0f}"
+
+
 def _cells(snap: VehicleSnapshot, done: set[int], ids: Sequence[str], expected: bool) -> list[str]:
     if not snap.counts:
         return [str(snap.vehicle), str(snap.sysid), "", "", "", "empty mission"]
@@ -131,6 +137,7 @@ def _cells(snap: VehicleSnapshot, done: set[int], ids: Sequence[str], expected: 
         *times,
         battery,
         _sensors(snap, done, ids),
+        wind_cell(snap),
     ]
 
 
@@ -159,7 +166,8 @@ def render(states: Sequence[VehicleSnapshot], plan: PlannedFleet, *, now_s: floa
     vehicle has not been heard for a while: the rest of its row is what it last said), time
     flown / expected as the firmware flies it, the paper model's time (a plan without
     expected times: flown / paper model), battery, the sensors of its plan whose data is in
-    (count, and ids for small fields), and its last status text while it is fresh:
+    (count, and ids for small fields), its latest wind estimate (blank before it sent one:
+    ``wind_cell``), and its last status text while it is fresh:
     ``now_s`` is the monitor's clock, as the snapshots'.
     """
     problem = plan.problem
@@ -215,6 +223,8 @@ def status_line(
         line += f", sensors collected {len(done)}/{len(snap.planned_sensors)}"
         if len(ids) <= LIST_SENSORS_UP_TO and done:
             line += " (" + " ".join(ids[i] for i in done) + ")"
+    if snap.wind is not None:
+        line += f", wind {snap.wind.text()}"
     text = shown_text(snap, now_s)
     if text:
         line += f" | {_clip(text, TEXT_WIDTH)}"
