@@ -19,8 +19,8 @@ from ftpgcs.errors import FtpgcsError
 from ftpgcs.formats import atomic, plot
 from ftpgcs.formats.geojson import DISK_VERTICES, geojson_text, plan_geojson, write_geojson
 from ftpgcs.formats.plan_files import PlanFilesProcess, plan_only_files
-from ftpgcs.formats.plot import render_plot, track_points, vehicle_colour, write_plot
-from ftpgcs.formats.tracks import PALETTE
+from ftpgcs.formats.plot import render_plot, write_plot
+from ftpgcs.formats.tracks import PALETTE, track_points, vehicle_colour
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, VehiclePlan
 from ftpgcs.planning.solve import plan
 from ftpgcs.scenario import Scenario, load_scenario

@@ -18,7 +18,7 @@ from matplotlib.text import Annotation
 from matplotlib.transforms import Bbox
 
 from ftpgcs.formats.bundle import write_outputs
-from ftpgcs.formats.plot import track_points
+from ftpgcs.formats.tracks import track_points
 from ftpgcs.mission import Firmware, planning_problem, scenario_missions
 from ftpgcs.planning.plan import FlightPlan
 from ftpgcs.planning.solve import plan

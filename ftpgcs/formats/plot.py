@@ -24,9 +24,7 @@ from ftpgcs.formats.tracks import track_points, vehicle_colour
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point
 from ftpgcs.scenario import Scenario
 
-# track_points and vehicle_colour live in formats/tracks.py (no plotting library there); named
-# here too for the report's picture, which draws with the same colours.
-__all__ = ["DPI", "LABELS_MAX", "render_plot", "track_points", "vehicle_colour", "write_plot"]
+__all__ = ["DPI", "LABELS_MAX", "render_plot", "write_plot"]
 
 DPI = 100
 _MAP_IN = 7.5  # the map's longer side in inches; the legends go beside it

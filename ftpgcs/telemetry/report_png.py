@@ -22,7 +22,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 from matplotlib.patheffects import withStroke
 
-from ftpgcs.formats.plot import track_points, vehicle_colour
+from ftpgcs.formats.tracks import track_points, vehicle_colour
 from ftpgcs.telemetry.events import ReplanEvent, clock_text
 from ftpgcs.telemetry.report_compare import FlightReport, FlownVehicle
 from ftpgcs.telemetry.report_log import FlightLog
