@@ -3,6 +3,9 @@ on free loopback ports, upload and verify, start, the live view at a speed-up, t
 
 ``--autopilot sim`` (the default) flies our simulated copters; ``--autopilot ardupilot|px4``
 flies the same demo on real SITL autopilots (``ftpgcs.sim.sitl``), one process per vehicle.
+The simulated copters fly in ``--wind`` if given, else in the scenario's ``[wind]`` (still
+air without one), while the plan is always the scenario's: a ``--wind`` the plan did not
+expect is what the wind watch (``--wind-tolerance``) is for.
 """
 
 from __future__ import annotations
@@ -42,12 +45,18 @@ def bundled_example() -> Path:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    from ftpgcs.sim.fleet import SimFleet
+    from ftpgcs.sim.fleet import SimFleet, parse_wind
     from ftpgcs.sim.sitl import SitlFleet
     from ftpgcs.telemetry.logs import check_log_dir, log_bytes_needed
     from ftpgcs.telemetry.plan_dir import default_timeout_s
     from ftpgcs.telemetry.report import format_report, write_report
     from ftpgcs.telemetry.session import open_monitor
+    from ftpgcs.telemetry.wind_watch import (
+        DEFAULT_WIND_TOLERANCE_M_S,
+        check_wind_tolerance,
+        planned_text,
+    )
+    from ftpgcs.web.serve import linger, start_web
 
     autopilot = getattr(args, "autopilot", None) or "sim"
     given_firmware: str | None = args.firmware
@@ -67,8 +76,17 @@ def run_demo(args: argparse.Namespace) -> int:
     after_s: float | None = getattr(args, "after", None)
     if (lose is None) != (after_s is None):
         raise InputError("--lose-vehicle K and --after S go together")
+    wind_text: str | None = getattr(args, "wind", None)
+    flown_wind = None if wind_text is None else parse_wind(wind_text)
+    if flown_wind is not None and autopilot != "sim":
+        raise InputError("--wind: only our simulated copters fly in a wind given here")
+    tolerance_m_s = check_wind_tolerance(
+        float(getattr(args, "wind_tolerance", DEFAULT_WIND_TOLERANCE_M_S))
+    )
     scenario_path = Path(args.scenario) if args.scenario else bundled_example()
     scenario = load_scenario(scenario_path)
+    if flown_wind is None and not scenario.wind.calm:
+        flown_wind = scenario.wind  # the sky the plan was made for
     out = Path(args.out) if args.out else Path(f"ftpgcs-demo-{time.strftime('%Y%m%d-%H%M%S')}")
     if out.exists() and any(out.iterdir()):
         raise InputError(f"--out {out}: exists and is not empty")
@@ -100,10 +118,19 @@ def run_demo(args: argparse.Namespace) -> int:
         f"{flight_plan.lower_bound_s:.0f} s; {len(written)} files in {plan_dir}/"
     )
 
+    # The live map (--web): its URL said before the flight; a daemon thread, gone with us.
+    web = start_web(args)
     with ExitStack() as stack:
         if sitl is None:
             print(f"2. starting {m} simulated copters on loopback at {speedup:g}x speed")
-            sim = SimFleet(m, home, firmware=firmware, speedup=speedup, free_ports=True)
+            sim = SimFleet(
+                m, home, firmware=firmware, speedup=speedup, free_ports=True, wind=flown_wind
+            )
+            if flown_wind is not None:
+                print(
+                    f"   they fly in {flown_wind.describe()} (the plan is for "
+                    f"{planned_text(scenario.wind)})"
+                )
             if lose is not None:
                 sim.vehicles[lose - 1].lose_in_flight_s = after_s
                 print(f"   vehicle {lose} will be lost {after_s:g} s into its flight")
@@ -124,7 +151,14 @@ def run_demo(args: argparse.Namespace) -> int:
             # the ground station's.
             lost_after_s = args.lost_after / speedup if replan else None
             monitor = open_monitor(
-                plan_dir, targets, links, log_dir, lost_after_s=lost_after_s, clock_scale=speedup
+                plan_dir,
+                targets,
+                links,
+                log_dir,
+                lost_after_s=lost_after_s,
+                clock_scale=speedup,
+                wind_tolerance_m_s=tolerance_m_s,
+                web=None if web is None else web.live,
             )
             print("3. uploading, verifying by download, starting")
             board = ProgressBoard([t.vehicle for t in targets])
@@ -155,4 +189,5 @@ def run_demo(args: argparse.Namespace) -> int:
         f"vehicle-K.plan, plan.geojson), the flight logs and report in {log_dir}/ "
         "(report.png, telemetry.tlog)"
     )
+    linger(web, getattr(args, "web_linger", None))
     return summary.exit_code

@@ -15,6 +15,7 @@ import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 from shapely.prepared import prep
 
+from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import InputError
 from ftpgcs.items import POSITIONAL, MavCmd
 from ftpgcs.mission import (
@@ -25,9 +26,13 @@ from ftpgcs.mission import (
     replan_missions,
     scenario_missions,
 )
-from ftpgcs.planning.plan import sensor_order
+from ftpgcs.planning.flight_time import AutopilotParams, leg_times_s
+from ftpgcs.planning.plan import FlightPlan, LegKind, sensor_order
+from ftpgcs.planning.pps import BOUNDED_GRID_N, paper_grid, ppsa
 from ftpgcs.planning.replan import Flying, Replan, replan
-from ftpgcs.planning.solve import plan
+from ftpgcs.planning.route import Stop, legs_for
+from ftpgcs.planning.solve import plan, plan_campaign
+from ftpgcs.planning.sorties import Campaign, expected_sortie_time, timeline
 from ftpgcs.scenario import Scenario
 
 MORE_VEHICLES_TRIED = 12
@@ -58,7 +63,124 @@ def check_limits(scenario: Scenario, missions: FleetMissions, replan: Replanner)
         if breach is not None:
             raise InputError(breach.text)
     if scenario.limits.max_flight_time_s is not None:
+        if not scenario.problem.wind.calm:
+            check_round_trips(scenario, missions.params, scenario.limits.max_flight_time_s)
         _check_endurance(scenario, missions, scenario.limits.max_flight_time_s, replan)
+
+
+CAMPAIGN_ROUNDS = 4
+"""How many times a campaign is planned again, each time for a battery shorter by what its
+longest mission as written overran: the missions' stops (corners cut, hovers as stored) may
+fly a little longer than the planner's sorties."""
+
+
+def campaign_missions(
+    scenario: Scenario, firmware: Firmware, algorithm: str, today: FlightPlan
+) -> tuple[Campaign, FleetMissions]:
+    """The scenario's campaign of sorties (planning/solve.plan_campaign) and its missions,
+    one per copter and sortie (``Mission.sortie``), each within ``[limits]
+    max_flight_time_s`` as the firmware flies the mission as written, and every mission
+    within the place limits (InputError otherwise, as check_limits). ``today`` is the
+    algorithm's plan of the scenario: where it fits the batteries it is the campaign, and its
+    missions are today's (sortie None).
+    """
+    limit_s = scenario.limits.max_flight_time_s
+    if limit_s is None:
+        raise InputError(
+            "a campaign of sorties needs the endurance of one: give [limits] max_flight_time_s"
+        )
+    problem = planning_problem(scenario, firmware)
+    params = autopilot(firmware).params(dict(scenario.autopilot))
+    check_round_trips(scenario, params, limit_s)
+    time_s = expected_sortie_time(problem, params)
+    budget_s = limit_s
+    for _ in range(CAMPAIGN_ROUNDS):
+        campaign = plan_campaign(problem, time_s, budget_s, algorithm, today)
+        missions = scenario_missions(scenario, campaign.plan, firmware)
+        over_s = max(missions.expected_time_s) - limit_s
+        if over_s <= 0 and campaign.one_sortie:
+            # Today's plan fits: today's missions and checks.
+            check_limits(scenario, missions, replanner(scenario, firmware, algorithm))
+            return campaign, missions
+        if over_s <= 0:
+            break
+        # A mission as written over the battery: planned again for a shorter one (which
+        # also turns a plan of one sortie per copter whose missions do not fit into sorties).
+        budget_s -= over_s + 1.0
+    else:
+        raise InputError(
+            f"limits.max_flight_time_s: the campaign's sorties as written still fly up to "
+            f"{over_s:,.0f} s over the limit of {limit_s:,.0f} s after {CAMPAIGN_ROUNDS} "
+            "plans: raise the limit"
+        )
+    fence = _fence(scenario)
+    numbered = tuple(
+        replace(mission, vehicle=sortie.vehicle, sortie=sortie.number)
+        for mission, sortie in zip(missions.missions, campaign.sorties, strict=True)
+    )
+    for mission in numbered:
+        breach = next(_breaches(scenario, mission, fence), None)
+        if breach is not None:
+            raise InputError(breach.text.replace(f"vehicle {mission.vehicle}", mission.name, 1))
+    # The schedule with the missions' own expected times: what the copters will fly.
+    who = [(s.vehicle, s.number) for s in campaign.sorties]
+    sorties = timeline(missions.expected_time_s, who, campaign.battery_swap_s)
+    return replace(campaign, sorties=sorties), replace(missions, missions=numbered)
+
+
+def check_round_trips(scenario: Scenario, params: AutopilotParams, limit_s: float) -> None:
+    """Refuse (InputError) a sensor that no copter can collect within ``limit_s`` in the
+    scenario's wind: its round trip alone from the base (take-off, out to PPSA's visit point,
+    the visit's dive, hover and climb, back, landing), timed as the firmware flies it in the
+    wind (flight_time.leg_times_s). The worst such sensor is named, with the numbers: no
+    fleet size helps it, so the search for one is not run."""
+    problem = scenario.problem.with_position_error(params.position_error_m)
+    fleet = problem.fleet
+    pps = ppsa(problem, paper_grid(problem, min(problem.n, BOUNDED_GRID_N)))
+    r = problem.disk_radius_m
+    ids = [s.id for s in problem.sensors]
+    worst: tuple[float, int, dict[LegKind, float]] | None = None
+    for i, (east, north) in enumerate(problem.xy_m.tolist()):
+        gap = math.hypot(east, north)
+        # PPSA's visit: depth_m in from the disk's edge nearest the base, towards the sensor.
+        reach = max(gap - max(r - float(pps.depth_m[i]), 0.0), 0.0)
+        scale = reach / gap if gap > 0 else 0.0
+        stop = Stop(
+            east * scale,
+            north * scale,
+            sensor=i,
+            hover_alt_m=fleet.cruise_alt_m - float(pps.dive_m[i]),
+            hover_s=float(pps.hover_s[i]),
+        )
+        legs = legs_for([stop], fleet)
+        times = leg_times_s(
+            legs,
+            params,
+            fleet.horizontal_speed_m_s,
+            fleet.vertical_speed_m_s,
+            problem.wind,
+            ids,
+        )
+        total = sum(times)
+        if total > limit_s and (worst is None or total > worst[0]):
+            by_kind: dict[LegKind, float] = {}
+            for leg, t in zip(legs, times, strict=True):
+                by_kind[leg.kind] = by_kind.get(leg.kind, 0.0) + t
+            worst = (total, i, by_kind)
+    if worst is None:
+        return
+    total, i, by_kind = worst
+    out, back = by_kind.get(LegKind.TRANSIT, 0.0), by_kind.get(LegKind.RETURN, 0.0)
+    ends = by_kind.get(LegKind.TAKEOFF, 0.0) + by_kind.get(LegKind.LAND, 0.0)
+    visit = total - out - back - ends
+    air = "still air" if problem.wind.calm else problem.wind.describe()
+    raise InputError(
+        f"sensor {ids[i]!r}: its round trip from the base alone takes {total:,.0f} s in "
+        f"{air} (out {out:,.0f} s, its visit {visit:,.0f} s, back "
+        f"{back:,.0f} s, take-off and landing {ends:,.0f} s), over limits.max_flight_time_s = "
+        f"{limit_s:,.0f} s: no copter can collect it"
+        + ("" if problem.wind.calm else " in this wind")
+    )
 
 
 @dataclass(frozen=True)
@@ -83,6 +205,26 @@ def _fence(scenario: Scenario) -> Polygon | None:
     return Polygon([(lon, lat) for lat, lon in corners]) if corners else None
 
 
+def _highest_above_ground(
+    scenario: Scenario, start: tuple[float, float, float] | None, end: tuple[float, float, float]
+) -> tuple[float, float, float] | None:
+    """Over [terrain], where max_alt_m means above the ground under the copter: the highest
+    the leg to ``end`` flies above it (sampled on the DEM), and where; None on a flat field,
+    where it is above the base."""
+    terrain = scenario.terrain
+    if terrain is None:
+        return None
+    a = end if start is None else start
+    t, ground = terrain.profile(a, end)
+    above = a[2] + t * (end[2] - a[2]) - ground
+    k = int(np.nanargmax(above)) if np.isfinite(above).any() else 0
+    return (
+        float(above[k]),
+        a[0] + float(t[k]) * (end[0] - a[0]),
+        a[1] + float(t[k]) * (end[1] - a[1]),
+    )
+
+
 def _breaches(scenario: Scenario, mission: Mission, fence: Polygon | None) -> Iterator[Breach]:
     """Every point of ``mission`` that breaks a place limit, and every leg between two of
     its points that leaves the fence (a concave fence can be crossed between points inside
@@ -92,6 +234,7 @@ def _breaches(scenario: Scenario, mission: Mission, fence: Polygon | None) -> It
     frame = scenario.frame
     inside = prep(fence) if fence is not None else None
     previous: tuple[Point, int] | None = None
+    flown_from: tuple[float, float, float] | None = None
     for number, item in enumerate(mission.flight_items, start=1):
         if item.command not in POSITIONAL:
             continue
@@ -101,9 +244,17 @@ def _breaches(scenario: Scenario, mission: Mission, fence: Polygon | None) -> It
         east, north, _ = frame.to_local(item.lat_deg, item.lon_deg)
         distance = math.hypot(east, north)
         text = None
+        above = _highest_above_ground(scenario, flown_from, (east, north, float(item.z)))
+        flown_from = (east, north, float(item.z))
         if item.command == MavCmd.NAV_LAND:
             pass  # at the base, which the scenario checks is inside every limit
-        elif limits.max_alt_m is not None and item.z > limits.max_alt_m:
+        elif limits.max_alt_m is not None and above is not None and above[0] > limits.max_alt_m:
+            text = (
+                f"limits.max_alt_m: {where} flies {above[0]:.1f} m above the ground under it "
+                f"(at {above[1]:.0f} m east, {above[2]:.0f} m north), limit "
+                f"{limits.max_alt_m:g} m above the ground: lower fleet.cruise_alt_m"
+            )
+        elif limits.max_alt_m is not None and above is None and item.z > limits.max_alt_m:
             text = (
                 f"limits.max_alt_m: {where} flies at {item.z:g} m, limit "
                 f"{limits.max_alt_m:g} m: lower fleet.cruise_alt_m"

@@ -38,17 +38,31 @@ from ftpgcs.items import (
 )
 from ftpgcs.planning.corners import cut_corners
 from ftpgcs.planning.evaluate import Evaluation, evaluate
-from ftpgcs.planning.flight_time import AutopilotParams, WindSweep, expected_time_s, wind_sweep
+from ftpgcs.planning.flight_time import (
+    AutopilotParams,
+    WindSweep,
+    airframe_of,
+    expected_time_s,
+    wind_sweep,
+)
 from ftpgcs.planning.flown import fit_stops
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point, VehiclePlan
 from ftpgcs.planning.problem import Fleet, FlightRules, Problem
 from ftpgcs.planning.replan import Replan
+from ftpgcs.planning.terrain import (
+    Clearance,
+    Terrain,
+    drape_plan,
+    draped_problem,
+    leg_clearances,
+)
 from ftpgcs.scenario import Scenario
 
 __all__ = [
     "POSITIONAL",
     "Firmware",
     "FleetMissions",
+    "Ground",
     "MavCmd",
     "MavFrame",
     "Mission",
@@ -59,6 +73,7 @@ __all__ = [
     "float32",
     "fly_missions",
     "home_item",
+    "mission_clearances",
     "mission_from_items",
     "mission_legs",
     "planning_problem",
@@ -67,6 +82,22 @@ __all__ = [
     "scenario_missions",
     "with_wind_sweep",
 ]
+
+
+@dataclass(frozen=True, eq=False)
+class Ground:
+    """The terrain under a field, for judging a mission's altitudes (relative to home)."""
+
+    terrain: Terrain
+    frame: LocalFrame
+    """The base's frame the terrain grid is in: its heights are up from the base's altitude."""
+
+    def above_home_m(self, lat_deg: float, lon_deg: float, home_alt_amsl_m: float) -> float:
+        """The ground at a position, in metres above a home at ``home_alt_amsl_m``; NaN
+        where the DEM does not cover it."""
+        east, north, _ = self.frame.to_local(lat_deg, lon_deg)
+        base_m = self.terrain.height_m(float(east), float(north))
+        return base_m + self.frame.alt_amsl_m - home_alt_amsl_m
 
 
 @dataclass(frozen=True)
@@ -85,6 +116,17 @@ class Mission:
     """The planned speeds, where known (a file read back may not say)."""
     fence: Fence = field(default_factory=Fence)
     """Uploaded with the mission (as MAV_MISSION_TYPE_FENCE) where not empty."""
+    sortie: int | None = None
+    """Its place among the vehicle's sorties in a campaign (1-based); None: its only flight."""
+    ground: Ground | None = None
+    """The terrain the mission was made for, where known: validation then judges an item
+    below home by its height above the ground under it, not by its sign."""
+
+    @property
+    def name(self) -> str:
+        """Its files' stem: vehicle-K, or vehicle-K-sortie-J in a campaign."""
+        stem = f"vehicle-{self.vehicle}"
+        return stem if self.sortie is None else f"{stem}-sortie-{self.sortie}"
 
     @property
     def home_item(self) -> MissionItem:
@@ -215,15 +257,19 @@ class FleetMissions:
 
 def planning_problem(scenario: Scenario, firmware: Firmware) -> Problem:
     """The problem to plan a scenario in: its disks shrunk by the firmware's position error
-    (or the scenario's ``[autopilot] position_error_m``)."""
+    (or the scenario's ``[autopilot] position_error_m``); over terrain, the flat model the
+    plan is draped from (see planning/terrain.py)."""
     pilot = autopilot(firmware)
-    return flown_problem(scenario.problem, pilot, pilot.params(dict(scenario.autopilot)))
+    problem = draped_problem(scenario.problem, scenario.terrain)
+    return flown_problem(problem, pilot, pilot.params(dict(scenario.autopilot)))
 
 
 def flown_problem(problem: Problem, pilot: Autopilot, params: AutopilotParams) -> Problem:
     """``problem`` as this autopilot flies it: disks shrunk by the position error, and the
     rules (acceptance radius, shortest stop, hover step) planners judge candidates by."""
-    rules = FlightRules(params.acceptance_radius_m, pilot.min_hover_s, pilot.hover_step_s)
+    rules = FlightRules(
+        params.acceptance_radius_m, pilot.min_hover_s, pilot.hover_step_s, airframe_of(params)
+    )
     return problem.with_position_error(params.position_error_m).with_flight(rules)
 
 
@@ -362,9 +408,27 @@ def with_wind_sweep(missions: FleetMissions, problem: Problem) -> FleetMissions:
 
 
 def scenario_missions(scenario: Scenario, plan: FlightPlan, firmware: Firmware) -> FleetMissions:
-    """``build_missions`` for a scenario, with its [autopilot] overrides of the defaults."""
+    """``build_missions`` for a scenario, with its [autopilot] overrides of the defaults;
+    over terrain, ``plan`` (made in ``planning_problem``) draped over it first, and every
+    mission's legs as stored checked for their clearance."""
     params = autopilot(firmware).params(dict(scenario.autopilot))
+    terrain = scenario.terrain
+    if terrain is not None:
+        plan = drape_plan(plan, scenario.problem, terrain, scenario.limits.max_alt_m)
     built = build_missions(plan, scenario.problem, scenario.frame, firmware, params)
+    if terrain is not None:
+        for low in leg_clearances(terrain, built.legs):
+            # Items keep 1e-7 degree and float32 metres: a centimetre is their rounding.
+            if not low.clearance_m >= terrain.margin_m - 0.01:
+                lat, lon = scenario.frame.on_field(low.east_m, low.north_m)
+                raise PlanningError(
+                    f"vehicle {low.vehicle} leg {low.leg} ({low.kind}) comes within "
+                    f"{low.clearance_m:.1f} m of the ground at ({lat:.6f}, {lon:.6f}), under "
+                    f"the {terrain.margin_m:g} m it must keep"
+                )
+        # Written files and uploads are validated against the ground they were made for.
+        ground = Ground(terrain, scenario.frame)
+        built = replace(built, missions=tuple(replace(m, ground=ground) for m in built.missions))
     limits = scenario.limits
     fence = fence_from_limits(
         limits.fence_polygon, limits.max_distance_m, scenario.frame.lat_deg, scenario.frame.lon_deg
@@ -381,6 +445,9 @@ def replan_missions(
     """The missions that fly a re-plan (planned in ``planning_problem``), each from where its
     copter is (``starts``, in ``result.vehicles`` order), checked as any mission is: as
     stored, and flown in the robustness model over the sensors still to collect."""
+    if scenario.terrain is not None:
+        # Its legs would fly the flat model's altitudes: never sent over real ground.
+        raise PlanningError("in-flight re-plans over [terrain] are not made yet")
     problem = planning_problem(scenario, firmware)
     local = {g: k for k, g in enumerate(result.sensors)}
     remaining = replace(
@@ -569,6 +636,21 @@ def mission_legs(
                 sensors[j] = int(i)
     legs = [Leg(*row, sensor) for row, sensor in zip(rows, sensors, strict=True)]
     return MissionFlight(legs, owner, vf, vh)
+
+
+def mission_clearances(
+    missions: Sequence[Mission], frame: LocalFrame, problem: Problem, terrain: Terrain
+) -> list[tuple[Clearance, int]]:
+    """Every leg's least clearance over ``terrain`` as the missions fly it (take-off and
+    landing aside), each with the ``seq`` of the item the leg flies to."""
+    flights = [mission_legs(m, frame, problem) for m in missions]
+    return [
+        (
+            low,
+            missions[low.vehicle - 1].items[flights[low.vehicle - 1].item_of_leg[low.leg - 1]].seq,
+        )
+        for low in leg_clearances(terrain, [f.legs for f in flights])
+    ]
 
 
 def fly_missions(missions: Sequence[Mission], frame: LocalFrame, problem: Problem) -> Evaluation:

@@ -11,7 +11,7 @@ import os
 import reprlib
 import tomllib
 from collections.abc import Callable, Collection, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +20,7 @@ from ftpgcs.errors import ScenarioError
 from ftpgcs.geodesy import LocalFrame, check_origin
 from ftpgcs.planning.flight_time import OVERRIDABLE, AutopilotParams, with_overrides
 from ftpgcs.planning.problem import Fleet, Problem, Radio, Sensor
+from ftpgcs.planning.terrain import Terrain
 from ftpgcs.planning.wind import STILL_AIR, Wind
 
 _TOP_KEYS = (
@@ -30,9 +31,13 @@ _TOP_KEYS = (
     "autopilot",
     "limits",
     "wind",
+    "terrain",
     "sensors",
     "sensors_file",
 )
+_TERRAIN_KEYS = ("dem", "clearance_m", "dem_error_m")
+DEFAULT_CLEARANCE_M = 20.0
+DEFAULT_DEM_ERROR_M = 3.0
 _WIND_KEYS = ("speed_m_s", "from_deg", "gust_m_s")
 _LIMIT_KEYS = ("max_flight_time_s", "max_distance_m", "max_alt_m", "fence_polygon")
 _BASE_KEYS = ("lat", "lon", "alt_amsl_m")
@@ -44,9 +49,12 @@ _FLEET_KEYS = (
     "horizontal_speed_m_s",
     "vertical_speed_m_s",
 )
+_CAMPAIGN_KEYS = ("battery_swap_s", "max_sorties")
+"""Optional [fleet] keys: either one makes the scenario a campaign of sorties."""
+DEFAULT_BATTERY_SWAP_S = 180.0
 _LOCAL_KEYS = ("east_m", "north_m")
 _GEO_KEYS = ("lat", "lon")
-_SENSOR_KEYS = ("id", *_LOCAL_KEYS, *_GEO_KEYS, "data")
+_SENSOR_KEYS = ("id", *_LOCAL_KEYS, *_GEO_KEYS, "data", "alt_amsl_m")
 
 # Values in messages are shortened so that a whole table pasted in the wrong place stays readable.
 _short = reprlib.Repr()
@@ -76,7 +84,8 @@ class Limits:
     max_distance_m: float | None = None
     """From the base, for every point a mission flies to."""
     max_alt_m: float | None = None
-    """Above the base, for every point a mission flies to."""
+    """Above the base, for every point a mission flies to; over [terrain], above the ground
+    under the copter, all along every leg (the sense of the rules that cap a drone's height)."""
     fence_polygon: tuple[tuple[float, float], ...] = ()
     """(lat, lon) corners of the area every mission must stay inside; () for none."""
 
@@ -99,6 +108,9 @@ class Scenario:
     """Optional [autopilot] overrides of the firmware's default parameters (accelerations,
     take-off and landing speeds) for the expected flight time; see planning/flight_time.py."""
     limits: Limits = field(default_factory=Limits)
+    terrain: Terrain | None = None
+    """Optional [terrain]: the ground under the field, from its DEM, in local metres; the
+    problem's sensors then stand on their own ground and its plans are draped over it."""
 
     @property
     def wind(self) -> Wind:
@@ -119,7 +131,8 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     is the file at fault (the sensors file for errors inside it, with ``:line`` for a CSV).
     Sensor ids may be strings or whole numbers, which become strings (``7`` becomes ``"7"``);
     a sensor without one is ``"sK"``, K counting from 1 in file order. Sensors given by lat/lon
-    are on the field, at the base's altitude, and become east/north through the base's frame.
+    become east/north through the base's frame. A sensor stands at its ``alt_amsl_m``, or on
+    the [terrain] DEM's ground, or (neither given) on a flat field at the base's altitude.
     """
     source = os.fspath(path)
     try:
@@ -152,18 +165,23 @@ def _load(path: Path) -> Scenario:
     )
 
     fleet_table = _table(doc, "fleet")
-    _check_keys(fleet_table, _FLEET_KEYS, "fleet.")
+    _check_keys(fleet_table, (*_FLEET_KEYS, *_CAMPAIGN_KEYS), "fleet.")
     vehicles = _whole(_required(fleet_table, "vehicles", "fleet."), "fleet.vehicles")
-    speeds_and_altitudes = (
+    cruise, lowest, v_f, v_h = (
         _number(_required(fleet_table, key, "fleet."), f"fleet.{key}") for key in _FLEET_KEYS[1:]
     )
-    fleet = Fleet(vehicles, *speeds_and_altitudes)
+    fleet = Fleet(vehicles, cruise, lowest, v_f, v_h, *_campaign(fleet_table))
 
     wind = _wind(doc)
     entries, sensors_source = _sensor_entries(doc, path.parent)
     sensors = _sensors(entries, frame)
+    terrain = None
+    if "terrain" in doc or any(entry.alt_amsl_m is not None for entry in entries):
+        sensors, terrain = _on_ground(doc, path.parent, entries, sensors, base, frame, radio)
     try:
-        problem = Problem(radio, fleet, sensors, wind=wind)
+        problem = Problem(
+            radio, fleet, sensors, wind=wind, draped=terrain is not None, sight=terrain
+        )
     except ScenarioError as error:
         # Duplicate ids, overlapping disks or no sensors at all are fixed in the sensors file.
         if sensors_source is not None and (error.sensor is not None or error.field == "sensors"):
@@ -172,7 +190,104 @@ def _load(path: Path) -> Scenario:
     autopilot = _autopilot(doc)
     if "position_error_m" in autopilot:
         problem.with_position_error(autopilot["position_error_m"])  # at most r/2, by name
-    return Scenario(name, base, problem, frame, autopilot, _limits(doc, base))
+    limits = _limits(doc, base)
+    if fleet.battery_swap_s is not None and limits.max_flight_time_s is None:
+        given = next(key for key in _CAMPAIGN_KEYS if key in fleet_table)
+        raise ScenarioError(
+            "a campaign of sorties needs the endurance of one: give [limits] max_flight_time_s",
+            field=f"fleet.{given}",
+        )
+    return Scenario(name, base, problem, frame, autopilot, limits, terrain)
+
+
+def _on_ground(
+    doc: Mapping[str, object],
+    directory: Path,
+    entries: list[_Entry],
+    sensors: tuple[Sensor, ...],
+    base: Base,
+    frame: LocalFrame,
+    radio: Radio,
+) -> tuple[tuple[Sensor, ...], Terrain | None]:
+    """The sensors on their own ground, and the terrain grid of the [terrain] DEM (None:
+    no DEM, and every sensor at the base's altitude: the flat field)."""
+    from ftpgcs.terrain import open_dem, terrain_grid
+
+    # Without a DEM a GeoJSON point's altitude is left alone, as before heights were read:
+    # GIS tools write one (often 0, or a GPS fix's) whether or not it means the ground.
+    given = [
+        entry.alt_amsl_m
+        for entry in entries
+        if "terrain" in doc or "coordinates" not in entry.field_of("alt_amsl_m")
+    ]
+    if "terrain" not in doc:
+        if all(alt == base.alt_amsl_m for alt in given if alt is not None):
+            return sensors, None
+        raise ScenarioError(
+            "sensors at their own heights (alt_amsl_m) need [terrain] dem = a GeoTIFF of the "
+            "ground: without it no leg between them can be kept clear of the ground",
+            field="terrain.dem",
+        )
+    table = _table(doc, "terrain")
+    _check_keys(table, _TERRAIN_KEYS, "terrain.")
+    name = _required(table, "dem", "terrain.")
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(f"must be a file name, got {_repr(name)}", field="terrain.dem")
+    margins = {}
+    defaults = {"clearance_m": DEFAULT_CLEARANCE_M, "dem_error_m": DEFAULT_DEM_ERROR_M}
+    for key, default in defaults.items():
+        margins[key] = _number(table.get(key, default), f"terrain.{key}")
+        if margins[key] < 0:
+            raise ScenarioError(f"must be >= 0, got {margins[key]:g}", field=f"terrain.{key}")
+    dem = open_dem((directory / name).resolve())
+    source = dem.raster.source
+    error_m = margins["dem_error_m"]
+    under_base, outside = dem.heights(np.array([base.lat_deg]), np.array([base.lon_deg]))
+    if np.isnan(under_base[0]):
+        why = "does not cover the base" if outside[0] else "has no data under the base"
+        raise ScenarioError(f"{source} {why}", field="terrain.dem")
+    if abs(float(under_base[0]) - base.alt_amsl_m) > error_m:
+        raise ScenarioError(
+            f"is {base.alt_amsl_m:g} m but {source} has {float(under_base[0]):.1f} m under the "
+            f"base: more than terrain.dem_error_m ({error_m:g} m) apart (the same vertical "
+            "datum for both?)",
+            field="base.alt_amsl_m",
+        )
+    xy = np.array([(s.east_m, s.north_m) for s in sensors], dtype=float)
+    lat, lon = frame.on_field(xy[:, 0], xy[:, 1])
+    dem_m, outside = dem.heights(np.asarray(lat), np.asarray(lon))
+    placed = []
+    for k, (sensor, entry) in enumerate(zip(sensors, entries, strict=True)):
+        if np.isnan(dem_m[k]):
+            why = f"lies outside {source}" if outside[k] else f"{source} has no data under it"
+            raise ScenarioError(why, sensor=entry.id, source=entry.source)
+        alt = float(dem_m[k]) if entry.alt_amsl_m is None else entry.alt_amsl_m
+        if alt < dem_m[k] - error_m:
+            raise ScenarioError(
+                f"is {alt:g} m, {float(dem_m[k]) - alt:.1f} m below the ground of {source} "
+                f"there: more than terrain.dem_error_m ({error_m:g} m)",
+                field=entry.field_of("alt_amsl_m"),
+                sensor=entry.id,
+                source=entry.source,
+            )
+        placed.append(replace(sensor, ground_m=alt - base.alt_amsl_m))
+    points = np.vstack([np.zeros((1, 2)), xy])
+    terrain = terrain_grid(dem, frame, points, radio.range_m, **margins)
+    return tuple(placed), terrain
+
+
+def _campaign(table: Mapping[str, object]) -> tuple[float | None, int | None]:
+    """[fleet] battery_swap_s and max_sorties: (None, None) when neither is given (no
+    campaign); the swap defaults to DEFAULT_BATTERY_SWAP_S, the sorties to no limit."""
+    if not any(key in table for key in _CAMPAIGN_KEYS):
+        return None, None
+    swap = DEFAULT_BATTERY_SWAP_S
+    if "battery_swap_s" in table:
+        swap = _number(table["battery_swap_s"], "fleet.battery_swap_s")
+    sorties = None
+    if "max_sorties" in table:
+        sorties = _whole(table["max_sorties"], "fleet.max_sorties")
+    return swap, sorties
 
 
 def _limits(doc: Mapping[str, object], base: Base) -> Limits:
@@ -346,6 +461,7 @@ class _Entry:
     position: tuple[float, float]  # (east_m, north_m), or (lat_deg, lon_deg) when geographic
     geographic: bool
     data: float
+    alt_amsl_m: float | None  # None: on the DEM's ground, or the flat field's
     source: str | None  # None: the scenario file itself
     field_of: Callable[[str], str]  # a key's name in error messages, e.g. "sensors[2].data"
 
@@ -407,6 +523,9 @@ def _entry(
             if key not in item:
                 raise ScenarioError("missing required key", field=field_of(key))
         first, second, data = (_number(item[key], field_of(key)) for key in (*keys, "data"))
+        alt = None
+        if "alt_amsl_m" in item:
+            alt = _number(item["alt_amsl_m"], field_of("alt_amsl_m"))
         if geo and not -90.0 <= first <= 90.0:
             raise ScenarioError(
                 f"must be in [-90, 90] degrees, got {first!r}", field=field_of("lat")
@@ -419,7 +538,7 @@ def _entry(
         raise ScenarioError(
             error.problem, field=error.field, sensor=sensor_id, source=source
         ) from None
-    return _Entry(sensor_id, (first, second), bool(geo), data, source, field_of)
+    return _Entry(sensor_id, (first, second), bool(geo), data, alt, source, field_of)
 
 
 def _sensors(entries: list[_Entry], frame: LocalFrame) -> tuple[Sensor, ...]:
@@ -493,6 +612,7 @@ def _csv_entries(text: str, source: str) -> list[_Entry]:
         item: dict[str, object] = {
             column: cell if column == "id" else _csv_number(cell, column, sensor, where)
             for column, cell in cells.items()
+            if column != "alt_amsl_m" or cell  # an empty height: on the DEM's ground
         }
         entries.append(_entry(item, len(entries) + 1, where, lambda key: key))
     return entries
@@ -575,17 +695,19 @@ def _geojson_entry(feature: object, index: int, source: str) -> _Entry:
         properties = {}
     if not isinstance(properties, dict):
         raise fail(f"must be an object, got {_repr(properties)}", "properties")
-    # Other properties are left alone: GIS tools export many. The altitude, if any, is ignored
-    # because the field is flat at the base's altitude. RFC 7946 puts a feature's id beside its
-    # properties, many tools put it inside; both are read.
+    # Other properties are left alone: GIS tools export many. The third coordinate is the
+    # sensor's alt_amsl_m. RFC 7946 puts a feature's id beside its properties, many tools put
+    # it inside; both are read.
     item: dict[str, object] = {"lon": coordinates[0], "lat": coordinates[1]}
+    if len(coordinates) == 3:
+        item["alt_amsl_m"] = coordinates[2]
     if "data" in properties:
         item["data"] = properties["data"]
     if "id" in properties or "id" in feature:
         item["id"] = properties.get("id", feature.get("id"))
 
     def field_of(key: str) -> str:
-        index_of = {"lon": 0, "lat": 1}
+        index_of = {"lon": 0, "lat": 1, "alt_amsl_m": 2}
         if key in index_of:
             return f"{at}.geometry.coordinates[{index_of[key]}] ({key})"
         return f"{at}.properties.{key}"
@@ -622,6 +744,10 @@ def scenario_toml(scenario: Scenario) -> str:
         f"vehicles = {p.fleet.vehicles}",
         *(f"{key} = {float(getattr(p.fleet, key))!r}" for key in _FLEET_KEYS[1:]),
     ]
+    if p.fleet.battery_swap_s is not None:  # a campaign; without, today's file to the byte
+        lines.append(f"battery_swap_s = {float(p.fleet.battery_swap_s)!r}")
+    if p.fleet.max_sorties is not None:
+        lines.append(f"max_sorties = {p.fleet.max_sorties}")
     if scenario.autopilot:
         lines += ["", "[autopilot]"]
         lines += [f"{key} = {float(value)!r}" for key, value in scenario.autopilot.items()]
@@ -642,6 +768,12 @@ def scenario_toml(scenario: Scenario) -> str:
         if limits.fence_polygon:
             corners = ", ".join(f"[{lat!r}, {lon!r}]" for lat, lon in limits.fence_polygon)
             lines.append(f"fence_polygon = [{corners}]")
+    terrain = scenario.terrain
+    if terrain is not None:
+        # The DEM by its full path: the plan directory is read from elsewhere.
+        lines += ["", "[terrain]", f"dem = {_toml_string(str(Path(terrain.source).resolve()))}"]
+        lines.append(f"clearance_m = {float(terrain.clearance_m)!r}")
+        lines.append(f"dem_error_m = {float(terrain.dem_error_m)!r}")
     for s in p.sensors:
         lines += [
             "",
@@ -651,4 +783,6 @@ def scenario_toml(scenario: Scenario) -> str:
             f"north_m = {float(s.north_m)!r}",
             f"data = {float(s.data)!r}",
         ]
+        if terrain is not None:
+            lines.append(f"alt_amsl_m = {float(scenario.base.alt_amsl_m + s.ground_m)!r}")
     return "\n".join(lines) + "\n"

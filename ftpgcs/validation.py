@@ -47,7 +47,7 @@ def validate_mission(mission: Mission, source: str) -> None:
     if not items:
         return  # a copter that stays on the ground: nothing to fly is safe
     for number, item in enumerate(items, start=1):
-        problem = _item_problem(item, pilot.max_hover_s)
+        problem = _item_problem(item, pilot.max_hover_s) or _below_home_problem(mission, item)
         if problem:
             known = item.command in _COMMANDS
             what = f"item {number} ({MavCmd(item.command).name})" if known else f"item {number}"
@@ -77,8 +77,6 @@ def _item_problem(item: MissionItem, max_hover_s: float) -> str | None:
             return f"frame {item.frame} is not a global frame both firmwares accept"
         if not math.isfinite(item.z):
             return f"altitude (z) is {item.z}, not a number"
-        if item.frame not in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT) and item.z < 0:
-            return f"altitude (z) is {item.z:g} m below home"
         lat, lon = item.lat_deg, item.lon_deg
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             return f"position ({lat:g}, {lon:g}) is not a latitude and longitude"
@@ -96,6 +94,35 @@ def _item_problem(item: MissionItem, max_hover_s: float) -> str | None:
         speed = item.param2
         if not math.isfinite(speed) or not 0 < speed <= MAX_SPEED_M_S:
             return f"speed (param2) is {speed:g} m/s; it must be in (0, {MAX_SPEED_M_S:g}]"
+    return None
+
+
+def _below_home_problem(mission: Mission, item: MissionItem) -> str | None:
+    """An item below home: refused on a field without terrain (the ground there is home's);
+    over the mission's terrain, refused only where it would not keep the clearance above
+    the ground under it. (Every leg's clearance, above home too, is checked where the
+    missions are built and by ``ftpgcs check``.)"""
+    if item.command not in POSITIONAL or item.frame in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT):
+        return None
+    if not item.z < 0:
+        return None
+    ground = mission.ground
+    # Take-off and landing meet the ground at the base, at home's own altitude.
+    if ground is None or item.command in (MavCmd.NAV_TAKEOFF, MavCmd.NAV_LAND):
+        return f"altitude (z) is {item.z:g} m below home"
+    terrain = ground.terrain
+    under_m = ground.above_home_m(item.lat_deg, item.lon_deg, mission.home_alt_amsl_m)
+    if math.isnan(under_m):
+        return (
+            f"altitude (z) is {item.z:g} m below home, over ground {terrain.source} does not cover"
+        )
+    # Items keep float32 metres and 1e-7 degree: a centimetre is their rounding.
+    if item.z - under_m < terrain.margin_m - 0.01:
+        return (
+            f"altitude (z) is {item.z:g} m below home, {item.z - under_m:.1f} m above the ground "
+            f"under it ({terrain.source}): under the {terrain.margin_m:g} m it must keep "
+            "(terrain.clearance_m + terrain.dem_error_m)"
+        )
     return None
 
 

@@ -17,9 +17,9 @@ from tests.conftest import make_problem, random_field
 
 
 def _route_time(tour, problem, i: int, j: int) -> float:
-    home, step, visit = _times(tour, problem)
+    out, back, step, visit = _times(tour, problem)
     fixed = 2 * problem.fleet.cruise_alt_m / problem.fleet.vertical_speed_m_s
-    return fixed + home[i] + step[i:j].sum() + visit[i : j + 1].sum() + home[j]
+    return fixed + out[i] + step[i:j].sum() + visit[i : j + 1].sum() + back[j]
 
 
 @pytest.mark.parametrize("seed", range(8))

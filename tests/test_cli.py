@@ -183,7 +183,7 @@ def test_plan_prints_the_wind_and_the_time_in_still_air_and_from_the_worst_direc
 
 
 def test_plan_says_when_the_worst_direction_breaks_the_endurance(tmp_path: Path, capsys) -> None:
-    # Planned 722.5 s in the wind from 250 deg, 856.6 s from the worst direction.
+    # Planned 628.2 s in the wind from 250 deg, 914.1 s from the worst direction (350 deg).
     tables = (
         "[wind]\nspeed_m_s = 8\nfrom_deg = 250\ngust_m_s = 9\n\n[limits]\nmax_flight_time_s = 800"
     )

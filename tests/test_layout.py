@@ -22,6 +22,7 @@ LAYERS: dict[str, int] = {
     "ftpgcs.console": 0,
     "ftpgcs.planning": 1,
     "ftpgcs.geodesy": 1,
+    "ftpgcs.terrain": 1,
     "ftpgcs.autopilots": 2,
     "ftpgcs.fence": 2,
     "ftpgcs.scenario": 2,
@@ -32,6 +33,7 @@ LAYERS: dict[str, int] = {
     "ftpgcs.link": 5,
     "ftpgcs.telemetry": 6,
     "ftpgcs.sim": 6,
+    "ftpgcs.web": 6,  # the web map: a view beside the telemetry it is fed from
     "ftpgcs.demo": 7,
     "ftpgcs.bench": 7,
     "ftpgcs.cli": 8,

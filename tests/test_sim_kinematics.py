@@ -122,7 +122,8 @@ def test_tangent_round_trip_and_distance() -> None:
 
 
 def test_kinematics_shares_no_code_with_the_planner() -> None:
-    # A package now: each of its modules imports only its siblings (relative imports).
+    # A package now: each of its modules imports only its siblings (relative imports), but
+    # air.py, which flies the one wind triangle (planning/wind.py, issue 20) and nothing else.
     modules = sorted(Path(kinematics.__file__).parent.glob("*.py"))
     assert len(modules) > 1
     for module in modules:
@@ -134,7 +135,8 @@ def test_kinematics_shares_no_code_with_the_planner() -> None:
             elif isinstance(node, ast.ImportFrom):
                 imported.add("." * node.level + (node.module or ""))
         outside = {m for m in imported if m.startswith(("ftpgcs", ".."))}
-        assert not outside, (module.name, imported)
+        allowed = {"ftpgcs.planning.wind"} if module.name == "air.py" else set()
+        assert outside == allowed, (module.name, imported)
 
 
 # --- legs in a mission ---------------------------------------------------------------------

@@ -87,6 +87,14 @@ def test_where_the_vehicles_are(monkeypatch: pytest.MonkeyPatch, tmp_path: Path)
     assert [(t.vehicle, t.sysid, t.url.port) for t in targets] == [(1, 5, 14544), (2, 6, 14545)]
     with pytest.raises(InputError, match="at least 1 vehicle"):
         SitlFleet("ardupilot", 0, HOME)
+    # PX4's px4-rc.mavlink sends the stream of every instance above 9 to the same UDP 14549.
+    assert SitlFleet("px4", 1, HOME, first_instance=30).urls == ["udpin:127.0.0.1:14549"]
+    assert SitlFleet("px4", 2, HOME, first_instance=8).urls == [
+        "udpin:127.0.0.1:14548",
+        "udpin:127.0.0.1:14549",
+    ]
+    with pytest.raises(InputError, match="at most one of 2 vehicles"):
+        SitlFleet("px4", 2, HOME, first_instance=9)
 
 
 @pytest.mark.usefixtures("no_sitl")

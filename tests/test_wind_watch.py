@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -15,7 +16,7 @@ from ftpgcs.telemetry import wind_watch
 from ftpgcs.telemetry.events import Event, MessageHeard, Notice, Tick
 from ftpgcs.telemetry.plan_dir import load_plan
 from ftpgcs.telemetry.planned import PlannedFleet
-from ftpgcs.telemetry.state import measured_wind
+from ftpgcs.telemetry.state import MeasuredWind, measured_wind
 from ftpgcs.telemetry.view import render
 from tests.test_telemetry import DATA, _looping, _merged, flight, heard
 
@@ -101,7 +102,20 @@ def test_a_departure_and_the_return_are_one_notice_each(
         "wind: the largest departure from the planned 5 m/s from 250 deg was 5.6 m/s "
         "(vehicle 1 measured 10.5 m/s from 243 deg; tolerance 3 m/s)"
     )
-    assert notices == [DEPARTS, BACK, largest]
+    # The departure comes with the landing predicted in the measured wind: later than the
+    # plan's (a 9.8 m/s wind is near the copter's 10.3 m/s: it crawls upwind); small.toml
+    # has no endurance limit to say.
+    assert notices[0] == DEPARTS and notices[2:] == [BACK, largest]
+    found = re.fullmatch(
+        r"vehicle 1: in the measured wind 9\.8 m/s from 245 deg it would land at T\+(\d+) s, "
+        r"(\d+) s after the plan's",
+        notices[1],
+    )
+    assert found, notices[1]
+    planned_s = windy.vehicles[0].expected_time_s
+    assert planned_s is not None
+    assert int(found[1]) - int(found[2]) == pytest.approx(planned_s, abs=1.0)
+    assert int(found[2]) > 60
     printed = out.getvalue().splitlines()
     assert [line for line in printed if "wind" in line] == notices
 
@@ -171,3 +185,76 @@ def test_a_bad_wind_tolerance_is_one_error_exit_2(
 def test_the_default_tolerance_is_the_watchers() -> None:
     # Repeated in cli/options.py so that building the parser does not import the watcher.
     assert DEFAULT_WIND_TOLERANCE_M_S == wind_watch.DEFAULT_WIND_TOLERANCE_M_S == 3.0
+
+
+def test_the_landing_is_predicted_from_where_the_copter_is_and_a_wind_too_strong_is_said(
+    windy: PlannedFleet, tmp_path: Path
+) -> None:
+    monitor, clock, _ = _looping(windy, tmp_path / "log", [])
+    stream = flight(windy, 1)
+    for t, message in stream[: len(stream) // 2]:
+        clock.t = t
+        monitor.handle(message)
+    snap = monitor.snapshots()[0]
+    planned = windy.vehicles[0]
+    calm = wind_watch.predict_landing(windy, planned, snap, MeasuredWind(0.1, 250.0))
+    planned_wind = wind_watch.predict_landing(windy, planned, snap, MeasuredWind(5.0, 250.0))
+    strong = wind_watch.predict_landing(windy, planned, snap, MeasuredWind(9.0, 250.0))
+    assert calm and planned_wind and strong
+    assert calm.landing_s and planned_wind.landing_s and strong.landing_s
+    # From halfway, the rest of the mission: more wind, a later landing; all after the time
+    # already flown, and none an endurance breach (small.toml has no [limits]).
+    assert snap.flown_s < calm.landing_s < planned_wind.landing_s < strong.landing_s
+    assert not strong.breaks_endurance and strong.endurance_s is None
+    # 14 m/s is beyond ArduCopter's 10.3 m/s: it could not finish, which breaks any endurance.
+    beyond = wind_watch.predict_landing(windy, planned, snap, MeasuredWind(14.0, 250.0))
+    assert beyond is not None and beyond.landing_s is None and beyond.breaks_endurance
+    assert beyond.text().startswith(
+        "vehicle 1: in the measured wind 14.0 m/s from 250 deg it could not finish its mission: "
+    )
+    assert "holds at most 10.3 m/s airspeed" in beyond.text()
+    monitor.finish()
+
+
+def test_a_prediction_says_the_endurance_kept_or_broken() -> None:
+    measured = MeasuredWind(9.8, 245.0)
+    kept = wind_watch.Prediction(1, measured, 812.4, 717.0, 900.0)
+    broken = wind_watch.Prediction(2, measured, 951.0, 717.0, 900.0)
+    assert kept.text() == (
+        "vehicle 1: in the measured wind 9.8 m/s from 245 deg it would land at T+812 s, 95 s "
+        "after the plan's; endurance 900 s, kept"
+    )
+    assert broken.text().endswith("; endurance 900 s, broken by 51 s") and broken.breaks_endurance
+    assert not kept.breaks_endurance
+
+
+def test_a_wind_that_drifts_from_the_one_predicted_in_is_predicted_again(
+    windy: PlannedFleet, tmp_path: Path
+) -> None:
+    one, two = flight(windy, 1), flight(windy, 2)
+    end = one[-1][0]
+    winds = [
+        (0.3 * end, wind(9.8, 245.0)),  # departs: predicted in it
+        (0.35 * end, wind(10.5, 243.0)),  # 0.8 m/s from it: not again
+        (0.45 * end, wind(9.0, 330.0)),  # still departed, 12.6 m/s from 9.8 from 245: again
+        (0.5 * end, wind(9.5, 332.0)),  # within the tolerance of the new one: not again
+    ]
+    monitor, _, _ = _looping(windy, tmp_path / "log", _merged(one, two, winds))
+    notices: list[str] = []
+
+    def keep(event: Event) -> None:
+        if isinstance(event, Notice) and "wind" in event.text:
+            notices.append(event.text)
+
+    monitor.publisher.subscribe(keep)
+    assert monitor.run(timeout_s=10_000, view=False).all_landed
+    predicted = [n for n in notices if "it would land at" in n or "could not finish" in n]
+    assert [p.split(" it ")[0] for p in predicted] == [
+        "vehicle 1: in the measured wind 9.8 m/s from 245 deg",
+        "vehicle 1: in the measured wind 9.0 m/s from 330 deg",
+    ], notices
+    drift = [n for n in notices if "drifted" in n]
+    assert drift == [
+        "vehicle 1: measured wind 9.0 m/s from 330 deg has drifted by 12.7 m/s from the "
+        "9.8 m/s from 245 deg its landing was predicted in"
+    ], notices

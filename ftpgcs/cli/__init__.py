@@ -12,7 +12,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from ftpgcs.cli import bench, check, demo, monitor, plan, report, signing, upload
+from ftpgcs.cli import bench, check, demo, monitor, plan, report, signing, upload, view
 from ftpgcs.errors import FtpgcsError
 
 
@@ -29,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     signing.add_parser(sub)
     demo.add_parsers(sub)
     report.add_parser(sub)
+    view.add_parser(sub)
     upload.add_parser(sub)
     check.add_parser(sub)
     bench.add_parser(sub)

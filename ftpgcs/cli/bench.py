@@ -1,5 +1,5 @@
 """`ftpgcs bench ...`: the benchmarks run on demand (paper, compare, make-suite, sitl,
-scale, replan, link)."""
+scale, replan, link, wind, sorties)."""
 
 from __future__ import annotations
 
@@ -119,6 +119,65 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     bl.add_argument("--scenario", help="the field to plan (default: the bundled Fig. 7 field)")
     bl.add_argument("--out", default="bench-out/link", help="where link.csv goes")
     bl.set_defaults(func=run_link)
+    bw = bsub.add_parser(
+        "wind",
+        help="the wind-aware plan against the still-air plan, both flown in a wind (issue 20)",
+    )
+    bw.add_argument(
+        "--cases", default="40:3", help="N:M fields, comma-separated, as bench scale (default 40:3)"
+    )
+    bw.add_argument("--fields", type=int, default=6, help="seeded fields per case (default 6)")
+    bw.add_argument("--seed", type=int, default=2024)
+    bw.add_argument("--wind", type=float, default=10.0, help="wind speed, m/s (default 10)")
+    bw.add_argument(
+        "--directions",
+        default="0,90,180,270",
+        help="where the wind blows from, degrees, comma-separated (default 0,90,180,270)",
+    )
+    bw.add_argument(
+        "--max-airspeed",
+        type=float,
+        metavar="M_S",
+        help="fly an airframe with this airspeed cap (default: ArduCopter's 10.3 m/s)",
+    )
+    bw.add_argument(
+        "--endurance", type=float, default=1500.0, help="endurance to check, s (default 1500)"
+    )
+    bw.add_argument("--json", metavar="FILE", help="also write the results as JSON here")
+    bw.set_defaults(func=run_wind)
+    bt = bsub.add_parser(
+        "terrain",
+        help="what a DEM adds to planning time, and what a flat plan loses on hills (issue 21)",
+    )
+    bt.add_argument(
+        "--sizes", default="1000,10000", help="sensors per timed field (default 1000,10000)"
+    )
+    bt.add_argument("--repeats", type=int, default=3, help="runs per timing, median (default 3)")
+    bt.add_argument("--fields", type=int, default=6, help="steep fields for the loss (default 6)")
+    bt.add_argument("--seed", type=int, default=2024)
+    bt.set_defaults(func=run_terrain)
+    bso = bsub.add_parser(
+        "sorties",
+        help="campaigns of sorties on seeded fields: end against bounds and the split (issue 22)",
+    )
+    bso.add_argument(
+        "--cases",
+        default="200:3,200:10,200:100,1000:3,1000:10,1000:100",
+        help="N:M fields, comma-separated (default 200 and 1,000 sensors, 3, 10, 100 copters)",
+    )
+    bso.add_argument("--endurance", type=float, default=1200.0, help="battery, s (default 1200)")
+    bso.add_argument("--swap", type=float, default=180.0, help="battery swap, s (default 180)")
+    bso.add_argument("--seed", type=int, default=2024)
+    bso.set_defaults(func=run_sorties)
+    bweb = bsub.add_parser(
+        "web", help="the web map at scale in headless chromium: render time, server CPU"
+    )
+    bweb.add_argument("--sensors", type=int, default=10_000, help="default 10000")
+    bweb.add_argument("--vehicles", type=int, default=100, help="default 100")
+    bweb.add_argument(
+        "--seconds", type=float, default=20.0, help="how long the fleet streams (default 20)"
+    )
+    bweb.set_defaults(func=run_web)
 
 
 def run_paper(args: argparse.Namespace) -> int:
@@ -267,4 +326,84 @@ def run_scale(args: argparse.Namespace) -> int:
     print(scale.format_table(rows))
     if args.out:
         print(f"wrote {scale.write_csv(rows, Path(args.out) / 'scale.csv')}")
+    return 0
+
+
+def run_wind(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import scale, wind
+
+    try:
+        directions = [float(d) for d in args.directions.split(",") if d.strip()]
+    except ValueError:
+        raise InputError(f"--directions {args.directions!r}: give degrees, e.g. 0,90") from None
+    if args.endurance <= 0:
+        raise InputError(f"--endurance {args.endurance:g}: must be > 0")
+    if args.max_airspeed is not None and args.max_airspeed <= 0:
+        raise InputError(f"--max-airspeed {args.max_airspeed:g}: must be > 0")
+    benches = []
+    for case in scale.parse_cases(args.cases):
+        bench = wind.run(
+            case,
+            args.fields,
+            args.seed,
+            directions,
+            args.wind,
+            args.max_airspeed,
+            args.endurance,
+            progress=lambda line: print(line, file=sys.stderr, flush=True),
+        )
+        print(wind.format_table(bench))
+        benches.append(bench)
+    if args.json:
+        print(f"wrote {wind.write_json(benches, Path(args.json))}")
+    return 0
+
+
+def run_terrain(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import terrain
+
+    try:
+        sizes = [int(n) for n in args.sizes.split(",") if n.strip()]
+    except ValueError:
+        raise InputError(f"--sizes {args.sizes!r}: give sensor counts, e.g. 1000,10000") from None
+    if any(n < 1 for n in sizes) or args.repeats < 1 or args.fields < 0:
+        raise InputError("bench terrain: --sizes and --repeats >= 1, --fields >= 0")
+
+    def progress(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    if args.fields:
+        print(
+            terrain.format_losses(terrain.loss_rows(args.fields, seed=args.seed, progress=progress))
+        )
+    if sizes:
+        rows = terrain.time_rows(sizes, args.repeats, args.seed, progress=progress)
+        print(terrain.format_times(rows))
+    return 0
+
+
+def run_web(args: argparse.Namespace) -> int:
+    from ftpgcs.web.bench import run_web_bench
+
+    if args.sensors < 1 or args.vehicles < 1 or not args.seconds > 0:
+        raise InputError("bench web: --sensors and --vehicles >= 1, --seconds > 0")
+    print("\n".join(run_web_bench(args.sensors, args.vehicles, args.seconds).lines()))
+    return 0
+
+
+def run_sorties(args: argparse.Namespace) -> int:
+    from ftpgcs.bench import scale, sorties
+
+    if not args.endurance > 0:
+        raise InputError(f"--endurance {args.endurance:g}: must be > 0")
+    if not args.swap >= 0:
+        raise InputError(f"--swap {args.swap:g}: must be >= 0")
+    rows = sorties.run(
+        scale.parse_cases(args.cases),
+        args.seed,
+        args.endurance,
+        args.swap,
+        progress=lambda line: print(line, file=sys.stderr, flush=True),
+    )
+    print(sorties.format_table(rows))
     return 0

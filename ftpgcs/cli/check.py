@@ -1,4 +1,8 @@
-"""`ftpgcs check`: fly mission files in the model and say whether every sensor is collected."""
+"""`ftpgcs check`: fly mission files in the model and say whether every sensor is collected.
+
+Over a scenario's [terrain] the missions are flown in 3-D (each sensor's cylinder on its own
+ground) and every leg's least clearance over the DEM is reported, naming the legs too low.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,11 @@ from typing import TYPE_CHECKING
 from ftpgcs.cli.options import FIRMWARES
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from ftpgcs.mission import Mission
     from ftpgcs.planning.evaluate import Evaluation
+    from ftpgcs.scenario import Scenario
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -45,13 +53,17 @@ def run_check(args: argparse.Namespace) -> int:
 
     from ftpgcs.autopilots import autopilot
     from ftpgcs.formats.mission_files import read_mission_file
-    from ftpgcs.mission import Firmware, fly_missions, robust_check
+    from ftpgcs.mission import Firmware, Ground, fly_missions, robust_check
     from ftpgcs.planning.flight_time import with_overrides
     from ftpgcs.scenario import load_scenario
 
     scenario = load_scenario(Path(args.scenario))
     firmware = None if args.firmware is None else Firmware(args.firmware)
-    missions = [read_mission_file(Path(f), k, firmware) for k, f in enumerate(args.files, 1)]
+    terrain = scenario.terrain
+    ground = None if terrain is None else Ground(terrain, scenario.frame)
+    missions = [
+        read_mission_file(Path(f), k, firmware, ground) for k, f in enumerate(args.files, 1)
+    ]
     problem = scenario.problem
     pilot = autopilot(missions[0].firmware)
     params = pilot.params(dict(scenario.autopilot))
@@ -69,6 +81,9 @@ def run_check(args: argparse.Namespace) -> int:
         print(f"vehicle {k + 1}: {time_s:.1f} s, gathers from {served} sensors  ({name})")
     for v in drawn.violations:
         print(f"violation: {v}")
+    too_low = _clearance_lines(scenario, missions) if scenario.terrain is not None else []
+    for line in too_low:
+        print(line)
     short = result.short
     if short:
         edge = replace(params, acceptance_radius_m=0.0)
@@ -82,9 +97,43 @@ def run_check(args: argparse.Namespace) -> int:
     if short or drawn.violations:
         print(f"the missions do not collect every sensor's data ({len(short)} short)")
         return 1
+    if too_low[1:]:
+        print("the missions collect every sensor's data but fly too close to the ground")
+        return 1
     longest = drawn.max_time_s
     print(f"all {problem.n} sensors' data collected; longest mission {longest:.1f} s")
     return 0
+
+
+def _clearance_lines(scenario: Scenario, missions: Sequence[Mission]) -> list[str]:
+    """The least clearance of the missions over the scenario's DEM, then every leg that
+    comes closer to the ground than it must, where."""
+    from ftpgcs.mission import mission_clearances
+
+    terrain = scenario.terrain
+    assert terrain is not None
+    lows = mission_clearances(missions, scenario.frame, scenario.problem, terrain)
+    must = terrain.margin_m
+    known = [low.clearance_m for low, _ in lows if low.clearance_m == low.clearance_m]
+    least = min(known, default=float("nan"))
+    lines = [
+        f"terrain ({terrain.source}): least clearance {least:.1f} m over the ground, "
+        f"{must:g} m required (clearance_m {terrain.clearance_m:g} + dem_error_m "
+        f"{terrain.dem_error_m:g}), take-off and landing aside"
+    ]
+    for low, seq in lows:  # seq: the item the leg flies to, as the file numbers it
+        if low.clearance_m >= must - 0.01:
+            continue
+        lat, lon = scenario.frame.on_field(low.east_m, low.north_m)
+        if low.clearance_m != low.clearance_m:
+            what = "flies over ground the DEM does not cover"
+        else:
+            what = f"is {low.clearance_m:.1f} m above the ground"
+        lines.append(
+            f"too low: vehicle {low.vehicle} leg {low.leg} ({low.kind}, to item {seq}) {what} at "
+            f"({lat:.7f}, {lon:.7f}), {low.east_m:.0f} m east {low.north_m:.0f} m north"
+        )
+    return lines
 
 
 def _why_short(

@@ -5,7 +5,14 @@ from __future__ import annotations
 
 import argparse
 
-from ftpgcs.cli.options import ALGORITHM_NAMES, DEFAULT_ALGORITHM, FIRMWARES, lost_after_option
+from ftpgcs.cli.options import (
+    ALGORITHM_NAMES,
+    DEFAULT_ALGORITHM,
+    FIRMWARES,
+    lost_after_option,
+    web_options,
+    wind_tolerance_option,
+)
 
 
 def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -56,11 +63,24 @@ def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
         help="seconds into copter K's flight, on its clock, when it is lost",
     )
     lost_after_option(demo)
+    web_options(demo)
+    wind_tolerance_option(demo)
+    _wind_argument(
+        demo,
+        "our simulated copters fly in this wind, while the plan stays the "
+        "scenario's (default: the scenario's [wind], still air without one)",
+    )
     demo.set_defaults(func=run_demo)
 
     sim = sub.add_parser("sim", help="simulated copters on loopback, one MAVLink autopilot each")
     _sim_arguments(sim)
     sim.set_defaults(func=run_sim)
+
+
+def _wind_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument(
+        "--wind", metavar="SPEED,FROM_DEG", help=f"{what}; e.g. 8,270: 8 m/s from the west"
+    )
 
 
 def _sim_arguments(parser: argparse.ArgumentParser) -> None:
@@ -111,6 +131,11 @@ def _sim_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="require MAVLink 2 signing with the key in FILE (64 hex digits, mode 600), as "
         "ArduPilot does once a key is set: unsigned and wrongly signed messages are ignored",
+    )
+    _wind_argument(
+        parser,
+        "the copters fly in this wind and send their estimate of it (WIND, "
+        "WIND_COV, at the rate asked); default still air",
     )
 
 

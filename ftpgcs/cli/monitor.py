@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ftpgcs.cli.options import replan_options, signing_option, wind_tolerance_option
+from ftpgcs.cli.options import replan_options, signing_option, web_options, wind_tolerance_option
 from ftpgcs.errors import FtpgcsError, InputError
 
 
@@ -25,6 +25,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     signing_option(mon)
     replan_options(mon)
     wind_tolerance_option(mon)
+    web_options(mon)
     mon.set_defaults(func=run_monitor)
 
 
@@ -46,6 +47,7 @@ def run_monitor(args: argparse.Namespace) -> int:
     from ftpgcs.telemetry.plan_dir import default_timeout_s, load_plan
     from ftpgcs.telemetry.session import open_monitor
     from ftpgcs.telemetry.wind_watch import check_wind_tolerance
+    from ftpgcs.web.serve import linger, start_web
 
     try:
         plan_dir = Path(args.plan)
@@ -58,6 +60,7 @@ def run_monitor(args: argparse.Namespace) -> int:
         wind_tolerance_m_s = check_wind_tolerance(args.wind_tolerance)
         check_plan_log_dir(log_dir, plan)  # before a link is opened
         signing = signing_key_option(getattr(args, "signing_key", None))
+        web = start_web(args)  # the live map (--web), its URL said before the links open
         with FleetLinks(targets, signing=signing) as links:
             lost_after_s = args.lost_after if getattr(args, "replan", False) else None
             monitor = open_monitor(
@@ -68,6 +71,7 @@ def run_monitor(args: argparse.Namespace) -> int:
                 plan=plan,
                 lost_after_s=lost_after_s,
                 wind_tolerance_m_s=wind_tolerance_m_s,
+                web=None if web is None else web.live,
             )
             where = ", ".join(f"{t.vehicle}: sysid {t.sysid} on {t.url}" for t in targets)
             print(
@@ -76,6 +80,7 @@ def run_monitor(args: argparse.Namespace) -> int:
                 flush=True,
             )
             summary = monitor.run(timeout_s, view=True)
+        linger(web, getattr(args, "web_linger", None))
         return summary.exit_code
     except FtpgcsError as error:
         print(f"ftpgcs: error: {error}", file=sys.stderr)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 
 FIRMWARES = ("ardupilot", "px4")
 
@@ -102,4 +103,83 @@ def signing_option(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="sign every message with the MAVLink 2 key in FILE (64 hex digits, mode 600) "
         "and ignore messages not signed with it",
+    )
+
+
+DEFAULT_WEB_LINGER_S = 60.0
+
+
+def _checked(check: Callable[[str], object]) -> Callable[[str], str]:
+    """An argparse type that runs ``check`` (the web map's own reader) when the option is
+    given: a bad --web or --web-token is refused with exit 2 before anything is planned."""
+
+    def parse(text: str) -> str:
+        from ftpgcs.errors import InputError
+
+        try:
+            check(text)
+        except InputError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+        return text
+
+    return parse
+
+
+def _web_bind(text: str) -> object:
+    from ftpgcs.web.server import parse_bind  # only when --web is given
+
+    return parse_bind(text)
+
+
+def _web_token(text: str) -> object:
+    from ftpgcs.web.server import read_token
+
+    return read_token(text)
+
+
+def _linger_s(text: str) -> float:
+    try:
+        seconds = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not seconds >= 0:
+        raise argparse.ArgumentTypeError(f"{text}: must be >= 0 seconds")
+    return seconds
+
+
+def web_options(parser: argparse.ArgumentParser, linger: bool = True) -> None:
+    """The live web map's options (ftpgcs.web): where it listens, who may see it, tiles."""
+    parser.add_argument(
+        "--web",
+        nargs="?",
+        const="",
+        default=None,
+        type=_checked(_web_bind),
+        metavar="[HOST:]PORT",
+        help="serve a live map of the fleet in the browser (alone: a free port on 127.0.0.1; "
+        "another address needs the access token printed in the URL)",
+    )
+    parser.add_argument(
+        "--web-token",
+        type=_checked(_web_token),
+        metavar="FILE",
+        help="with --web: the access token in FILE (one line, >= 16 characters) instead of a "
+        "generated one; asked for on any address",
+    )
+    if linger:
+        parser.add_argument(
+            "--web-linger",
+            type=_linger_s,
+            default=DEFAULT_WEB_LINGER_S,
+            metavar="S",
+            help="with --web: once the fleet has landed the page stays up this long with the "
+            f"final state (default {DEFAULT_WEB_LINGER_S:g} s; Ctrl-C ends it sooner)",
+        )
+    parser.add_argument(
+        "--tiles",
+        metavar="URL",
+        help="with --web: a map tile URL ({z}/{x}/{y}) drawn under the grid, when online",
+    )
+    parser.add_argument(
+        "--tiles-attribution", default="", metavar="TEXT", help="the --tiles map's attribution"
     )

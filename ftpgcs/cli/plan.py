@@ -13,6 +13,7 @@ from ftpgcs.cli.options import (
     FIRMWARES,
     link_options,
     replan_options,
+    web_options,
     wind_tolerance_option,
 )
 from ftpgcs.errors import InputError
@@ -21,6 +22,7 @@ if TYPE_CHECKING:
     from ftpgcs.planning.flight_time import WindSweep
     from ftpgcs.planning.plan import FlightPlan
     from ftpgcs.planning.problem import Problem
+    from ftpgcs.planning.sorties import Campaign
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -53,6 +55,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     replan_options(p)
     wind_tolerance_option(p)
+    web_options(p)
     p.set_defaults(func=run_plan)
 
 
@@ -98,6 +101,39 @@ def plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
     return "\n".join(lines)
 
 
+def campaign_table(campaign: Campaign, problem: Problem, name: str) -> str:
+    """A campaign of sorties as the user reads it: each copter's sorties (take-off, landing,
+    sensors), then the campaign's end and what bounds it."""
+    flown = [s for s in campaign.sorties if s.time_s > 0]
+    copters = sorted({s.vehicle for s in flown})
+    lines = [
+        f"scenario {name}: {problem.n} sensors, {problem.fleet.vehicles} vehicles, "
+        f"algorithm {campaign.plan.algorithm}",
+        f"a campaign of {len(flown)} sorties "
+        f"({campaign.method}), each within limits.max_flight_time_s = "
+        f"{campaign.endurance_s:g} s, battery swaps of {campaign.battery_swap_s:g} s",
+        f"{'vehicle':>7}  {'sortie':>6}  {'takeoff_s':>9}  {'landed_s':>9}  {'flight_s':>8}  "
+        f"{'sensors':>7}",
+    ]
+    for sortie, vehicle_plan in zip(campaign.sorties, campaign.plan.vehicles, strict=True):
+        if sortie.time_s <= 0:
+            continue
+        served = {leg.sensor for leg in vehicle_plan.legs if leg.sensor is not None}
+        lines.append(
+            f"{sortie.vehicle:>7}  {sortie.number:>6}  {sortie.start_s:>9.1f}  "
+            f"{sortie.end_s:>9.1f}  {sortie.time_s:>8.1f}  {len(served):>7}"
+        )
+    per_copter = ", ".join(f"{k}: {len(campaign.sorties_of(k))}" for k in copters)
+    lines.append(f"sorties per vehicle: {per_copter}")
+    lines.append(
+        f"campaign ends {campaign.end_s:.1f} s after the first take-off (the last landing, "
+        f"swaps included; times as the firmware flies the missions); lower bound "
+        f"{campaign.plan.lower_bound_s:.1f} s"
+    )
+    lines.extend(f"note: {note}" for note in campaign.plan.notes)
+    return "\n".join(lines)
+
+
 def wind_lines(sweep: WindSweep, endurance_s: float | None = None) -> list[str]:
     """The wind the plan was made for, and its longest mission in it, in still air and from
     the worst direction at the same speed (past ``endurance_s``, it says so)."""
@@ -123,7 +159,7 @@ def run_plan(args: argparse.Namespace) -> int:
     from ftpgcs.console import StageBar
     from ftpgcs.formats.bundle import write_outputs
     from ftpgcs.formats.plan_files import PlanFilesProcess
-    from ftpgcs.limits import check_limits, replanner
+    from ftpgcs.limits import campaign_missions, check_limits, replanner
     from ftpgcs.mission import Firmware, planning_problem, scenario_missions, with_wind_sweep
     from ftpgcs.planning.progress import reporting
     from ftpgcs.planning.solve import plan
@@ -140,12 +176,29 @@ def run_plan(args: argparse.Namespace) -> int:
         # Large fields take seconds to minutes: a bar on stderr (a quick plan shows none).
         with StageBar(sys.stderr) as bar, reporting(bar.update):
             result = plan(planning_problem(scenario, firmware), args.algorithm)
-        plan_files.send(scenario, result)
-        missions = scenario_missions(scenario, result, firmware)
-        check_limits(scenario, missions, replanner(scenario, firmware, args.algorithm))
+        campaign = None
+        if scenario.problem.fleet.battery_swap_s is not None:  # [fleet] asks for sorties
+            campaign, missions = campaign_missions(scenario, firmware, args.algorithm, result)
+            if campaign.one_sortie:
+                campaign = None  # today's plan fits the batteries: today's outputs
+            elif args.upload:
+                raise InputError(
+                    "--upload: flying a campaign of several sorties is not built yet; "
+                    "plan without --upload and fly each vehicle-K-sortie-J file in turn"
+                )
+            else:
+                result = campaign.plan
+            plan_files.send(scenario, result)
+        else:
+            plan_files.send(scenario, result)
+            missions = scenario_missions(scenario, result, firmware)
+            check_limits(scenario, missions, replanner(scenario, firmware, args.algorithm))
         missions = with_wind_sweep(missions, scenario.problem)
-        written = write_outputs(out, scenario, result, missions, plan_files.files)
-    print(plan_table(result, scenario.problem, scenario.name))
+        written = write_outputs(out, scenario, result, missions, plan_files.files, campaign)
+    if campaign is None:
+        print(plan_table(result, scenario.problem, scenario.name))
+    else:
+        print(campaign_table(campaign, scenario.problem, scenario.name))
     times = ", ".join(f"{t:.1f}" for t in missions.mission_time_s)
     expected = ", ".join(f"{t:.1f}" for t in missions.expected_time_s)
     print(f"{args.firmware} missions as written (hovers rounded as stored): {times} s")
@@ -162,6 +215,8 @@ def run_plan(args: argparse.Namespace) -> int:
     if missions.wind_sweep is not None:
         print("\n".join(wind_lines(missions.wind_sweep, scenario.limits.max_flight_time_s)))
     print(f"wrote {len(written)} files to {out}/: " + " ".join(p.name for p in written))
+    if args.web is not None and not args.watch:
+        raise InputError("--web shows what --watch sees: give --upload --start --watch too")
     if not args.upload:
         if args.start or args.watch:
             raise InputError("--start and --watch need --upload")
@@ -178,7 +233,13 @@ def run_plan(args: argparse.Namespace) -> int:
         needed = log_bytes_needed(len(missions.missions), max(missions.expected_time_s, default=0))
         check_log_dir(Path(args.log) if args.log else out, needed)
     from ftpgcs.cli.upload import upload_missions
+    from ftpgcs.web.serve import linger, start_web
 
-    return upload_missions(
+    web = start_web(args)
+    # upload_missions hands it to the monitor it opens for --watch.
+    args.web_map = None if web is None else web.live
+    code = upload_missions(
         args, list(missions.missions), firmware, scenario.problem.fleet.cruise_alt_m, plan_dir=out
     )
+    linger(web, args.web_linger)
+    return code

@@ -13,12 +13,20 @@ from ftpgcs.errors import InputError
 if TYPE_CHECKING:
     from ftpgcs.link.fleet import VehicleOutcome
     from ftpgcs.mission import Firmware, Mission
+    from ftpgcs.scenario import Scenario
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     u = sub.add_parser("upload", help="upload mission files to vehicles, verified by download")
     u.add_argument("files", nargs="+", help="vehicle missions (.waypoints or .plan), in order")
     u.add_argument("--firmware", default="ardupilot", choices=FIRMWARES)
+    u.add_argument(
+        "--scenario",
+        metavar="TOML",
+        help="the scenario the files were planned for: with its [terrain], an item below "
+        "home is allowed where it keeps the clearance over the DEM, and every leg is "
+        "checked against it before upload",
+    )
     link_options(
         u,
         "--to",
@@ -31,15 +39,47 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 def run_upload(args: argparse.Namespace) -> int:
     from ftpgcs.formats.mission_files import read_mission_file
     from ftpgcs.items import MavCmd
-    from ftpgcs.mission import Firmware
+    from ftpgcs.mission import Firmware, Ground
+    from ftpgcs.scenario import load_scenario
 
     firmware = Firmware(args.firmware)
-    missions = [read_mission_file(Path(f), k, firmware) for k, f in enumerate(args.files, 1)]
+    scenario = load_scenario(Path(args.scenario)) if args.scenario else None
+    terrain = None if scenario is None else scenario.terrain
+    ground = None if scenario is None or terrain is None else Ground(terrain, scenario.frame)
+    missions = [
+        read_mission_file(Path(f), k, firmware, ground) for k, f in enumerate(args.files, 1)
+    ]
+    if scenario is not None and terrain is not None:
+        _refuse_low_legs(missions, scenario)
     args.upload = args.to
     takeoff = next(
         (i.z for m in missions for i in m.items if i.command == MavCmd.NAV_TAKEOFF), 10.0
     )
     return upload_missions(args, missions, firmware, float(takeoff))
+
+
+def _refuse_low_legs(missions: list[Mission], scenario: Scenario) -> None:
+    """One InputError naming the first leg that comes closer to the scenario's DEM than the
+    clearance (or flies where it has no height); nothing is sent then."""
+    from ftpgcs.mission import mission_clearances
+
+    terrain = scenario.terrain
+    assert terrain is not None
+    for low, seq in mission_clearances(missions, scenario.frame, scenario.problem, terrain):
+        if low.clearance_m >= terrain.margin_m - 0.01:
+            continue
+        lat, lon = scenario.frame.on_field(low.east_m, low.north_m)
+        if low.clearance_m != low.clearance_m:
+            what = f"flies over ground {terrain.source} does not cover"
+        else:
+            what = (
+                f"comes within {low.clearance_m:.1f} m of the ground, under the "
+                f"{terrain.margin_m:g} m it must keep"
+            )
+        raise InputError(
+            f"vehicle {low.vehicle}'s mission: leg {low.leg} (to item {seq}) {what} at "
+            f"({lat:.7f}, {lon:.7f}); nothing was sent"
+        )
 
 
 def _wind_tolerance_m_s(args: argparse.Namespace) -> float:
@@ -130,6 +170,7 @@ def upload_missions(
                     log_dir,
                     lost_after_s=lost_after_s,
                     wind_tolerance_m_s=_wind_tolerance_m_s(args),
+                    web=getattr(args, "web_map", None),  # plan --web: the live map's state
                 )
             outcomes = upload_fleet(
                 targets,

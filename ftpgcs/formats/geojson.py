@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike
 from ftpgcs.formats.atomic import write_text
 from ftpgcs.formats.tracks import track_points, vehicle_colour
 from ftpgcs.planning.plan import FlightPlan, LegKind, Point
+from ftpgcs.planning.terrain import drape_plan
 from ftpgcs.scenario import Scenario
 
 DISK_VERTICES = 72
@@ -34,8 +35,12 @@ def plan_geojson(scenario: Scenario, plan: FlightPlan) -> dict[str, Any]:
     (null geometry for a grounded one), a "hover" Point per hover leg (0 s hovers included),
     a "sensor" Point per sensor, and the "base". Altitudes are the base's altitude plus the
     plan's height above the (flat) field; the "ftpgcs" member holds the plan's figures.
+    Over [terrain] the plan is drawn draped as its missions fly it, altitudes up from the
+    base's, and each sensor's point carries its ground's altitude.
     """
     problem = scenario.problem
+    if scenario.terrain is not None:
+        plan = drape_plan(plan, problem, scenario.terrain, scenario.limits.max_alt_m)
     m = len(plan.vehicles)
     total = [0.0] * problem.n
     serving: list[list[int]] = [[] for _ in range(problem.n)]
@@ -64,12 +69,13 @@ def plan_geojson(scenario: Scenario, plan: FlightPlan) -> dict[str, Any]:
         positions = _positions(scenario, [leg.start for leg in hovers])
         for leg, position in zip(hovers, positions, strict=True):
             served = None if leg.sensor is None else problem.sensors[leg.sensor].id
+            agl_m = float(leg.start[2] - _ground(scenario, leg.start))
             properties = {
                 "kind": "hover",
                 "vehicle": k,
                 "sensor": served,
                 "hover_s": float(leg.hover_s),
-                "alt_agl_m": round(float(leg.start[2]), _ALT_DECIMALS),
+                "alt_agl_m": round(agl_m, _ALT_DECIMALS),
             }
             features.append(_feature({"type": "Point", "coordinates": position}, properties))
     lon, lat = _lon_lat(scenario, problem.xy_m[:, 0], problem.xy_m[:, 1])
@@ -81,7 +87,12 @@ def plan_geojson(scenario: Scenario, plan: FlightPlan) -> dict[str, Any]:
             "collected": round(total[i], 9),
             "vehicles": serving[i],
         }
-        point = {"type": "Point", "coordinates": [lon[i], lat[i]]}
+        position = [lon[i], lat[i]]
+        if scenario.terrain is not None:
+            ground = scenario.base.alt_amsl_m + sensor.ground_m
+            position.append(round(ground, _ALT_DECIMALS))
+            properties["ground_alt_amsl_m"] = round(ground, _ALT_DECIMALS)
+        point = {"type": "Point", "coordinates": position}
         features.append(_feature(point, properties))
     base = [scenario.base.lon_deg, scenario.base.lat_deg, scenario.base.alt_amsl_m]
     features.append(_feature({"type": "Point", "coordinates": base}, {"kind": "base"}))
@@ -116,6 +127,13 @@ def write_geojson(path: str | os.PathLike[str], scenario: Scenario, plan: Flight
     head = json.dumps(doc, allow_nan=False)[:-1]  # without its closing brace
     lines = [json.dumps(feature, allow_nan=False) for feature in features]
     write_text(Path(path), head + ', "features": [\n' + ",\n".join(lines) + "\n]}\n")
+
+
+def _ground(scenario: Scenario, point: Point) -> float:
+    """The ground under a point, up from the base's (0 on a flat field)."""
+    if scenario.terrain is None:
+        return 0.0
+    return float(scenario.terrain.ground_m(np.array([point[0]]), np.array([point[1]]))[0])
 
 
 def _feature(geometry: dict[str, Any] | None, properties: dict[str, Any]) -> Feature:

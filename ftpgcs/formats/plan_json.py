@@ -12,6 +12,7 @@ from ftpgcs.mission import FleetMissions
 from ftpgcs.planning.flight_time import WindSweep
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, VehiclePlan
 from ftpgcs.planning.problem import Problem
+from ftpgcs.planning.sorties import Campaign
 
 FORMAT = "ftpgcs-plan"
 VERSION = 1
@@ -54,8 +55,12 @@ def plan_to_json(
     problem: Problem,
     scenario_name: str = "",
     missions: FleetMissions | None = None,
+    campaign: Campaign | None = None,
 ) -> dict[str, Any]:
-    """The document; with ``missions``, each vehicle also says its mission's time as written."""
+    """The document; with ``missions``, each vehicle also says its mission's time as written.
+    With a ``campaign`` of several sorties (``plan`` its sorties), each entry of "vehicles"
+    is one sortie (its copter, number, take-off and landing times) and "campaign" holds the
+    timeline: who flies what when, and the battery swaps between."""
     total = [0.0] * problem.n
     for v in plan.vehicles:
         for i, amount in v.collected.items():
@@ -95,6 +100,22 @@ def plan_to_json(
             for i, s in enumerate(problem.sensors)
         ],
     }
+    if problem.draped:
+        # Over terrain the legs above are the planner's, each altitude up from the ground
+        # under the copter; the missions fly them draped (planning/terrain.py).
+        doc["frame"] = (
+            "metres east/north of the base station, up from the ground under the copter "
+            "(draped over the terrain in the missions)"
+        )
+        for entry, s in zip(doc["sensors"], problem.sensors, strict=True):
+            entry["ground_m"] = s.ground_m
+    if campaign is not None and not campaign.one_sortie:
+        doc["campaign"] = _campaign_json(campaign)
+        for entry, sortie in zip(doc["vehicles"], campaign.sorties, strict=True):
+            entry["vehicle"] = sortie.vehicle
+            entry["sortie"] = sortie.number
+            entry["takeoff_s"] = sortie.start_s
+            entry["landed_s"] = sortie.end_s
     if missions is not None:
         doc["firmware"] = str(missions.missions[0].firmware) if missions.missions else None
         for entry, mission, time_s, expected_s in zip(
@@ -124,7 +145,8 @@ def plan_to_json(
             "least_collected_fraction": round(float(robust.fraction.min()), 6),
         }
         doc["times"] = {
-            "predicted_time_s": "the plan in the paper's model (constant speeds)",
+            "predicted_time_s": "the plan in the paper's model (constant speeds), in the "
+            "plan's wind",
             "mission_time_s": "the mission as written and stored, in the paper's model",
             "expected_flight_time_s": "the mission as the firmware flies it (compare flights "
             "with this)",
@@ -134,13 +156,44 @@ def plan_to_json(
     return doc
 
 
+def _campaign_json(campaign: Campaign) -> dict[str, Any]:
+    """The timeline: each copter's sorties and the swaps between, in seconds from the start."""
+    timeline = []
+    for vehicle in sorted({s.vehicle for s in campaign.sorties}):
+        events: list[dict[str, Any]] = []
+        flown = [s for s in campaign.sorties_of(vehicle) if s.time_s > 0]
+        for k, sortie in enumerate(flown):
+            if k > 0:
+                swap = {"event": "battery_swap", "start_s": flown[k - 1].end_s}
+                events.append(swap | {"end_s": sortie.start_s})
+            events.append(
+                {
+                    "event": "sortie",
+                    "sortie": sortie.number,
+                    "start_s": sortie.start_s,
+                    "end_s": sortie.end_s,
+                    "expected_flight_time_s": sortie.time_s,
+                }
+            )
+        timeline.append({"vehicle": vehicle, "sorties": len(flown), "events": events})
+    return {
+        "end_s": campaign.end_s,
+        "sorties": sum(1 for s in campaign.sorties if s.time_s > 0),
+        "battery_swap_s": campaign.battery_swap_s,
+        "max_flight_time_s": campaign.endurance_s,
+        "method": campaign.method,
+        "timeline": timeline,
+    }
+
+
 def plan_json_text(
     plan: FlightPlan,
     problem: Problem,
     scenario_name: str = "",
     missions: FleetMissions | None = None,
+    campaign: Campaign | None = None,
 ) -> str:
-    doc = plan_to_json(plan, problem, scenario_name, missions)
+    doc = plan_to_json(plan, problem, scenario_name, missions, campaign)
     return dumps_indented(doc, 1) + "\n"
 
 

@@ -58,6 +58,8 @@ def render_plot(scenario: Scenario, plan: FlightPlan) -> bytes:
     FigureCanvasAgg(figure)
     ax, legend_ax = figure.subplots(1, 2, width_ratios=[map_w_in, legend_in])
     legend_ax.set_axis_off()
+    if scenario.terrain is not None:
+        _contours(ax, scenario)
 
     # Every disk in one path: one artist to draw, whatever the field's size (an artist per
     # disk took most of a second at 1,000 sensors). Added as an artist, not a patch, because
@@ -175,14 +177,24 @@ def write_plot(path: str | os.PathLike[str], scenario: Scenario, plan: FlightPla
     write_bytes(Path(path), render_plot(scenario, plan))
 
 
+CAMPAIGN_SUFFIX = " campaign"
+"""How solve.plan_campaign names a plan of sorties ("vrp campaign"): each of its vehicle
+plans is one sortie, and its bound is on the campaign's end, not on a sortie."""
+
+
+def _campaign(plan: FlightPlan) -> bool:
+    return plan.algorithm.endswith(CAMPAIGN_SUFFIX)
+
+
 def _vehicle_label(k: int, plan: FlightPlan, longest: bool) -> str:
     vehicle = plan.vehicles[k - 1]
+    what = "sortie" if _campaign(plan) else "vehicle"
     if not vehicle.legs:
-        return f"vehicle {k}: grounded"
+        return f"{what} {k}: grounded"
     count = sum(1 for amount in vehicle.collected.values() if amount > 0)
     noun = "sensor" if count == 1 else "sensors"
     mark = " (longest)" if longest and len(plan.vehicles) > 1 else ""
-    return f"vehicle {k}: {vehicle.predicted_time_s:.0f} s, {count} {noun}{mark}"
+    return f"{what} {k}: {vehicle.predicted_time_s:.0f} s, {count} {noun}{mark}"
 
 
 def _title(scenario: Scenario, plan: FlightPlan) -> str:
@@ -193,6 +205,9 @@ def _title(scenario: Scenario, plan: FlightPlan) -> str:
         f"{m} {'vehicle' if m == 1 else 'vehicles'}"
     )
     longest_s, bound_s = plan.max_time_s, plan.lower_bound_s
+    if _campaign(plan):
+        first = f"{scenario.name}: {plan.algorithm}, {problem.n} sensors, {m} sorties"
+        return f"{first}\nlongest sortie {longest_s:.0f} s (plan.json: who flies which when)"
     second = f"longest mission {longest_s:.0f} s, lower bound {bound_s:.0f} s"
     if bound_s > 0:
         second += f" (x{longest_s / bound_s:.2f})"
@@ -337,6 +352,20 @@ def _number(ax: Axes, points: np.ndarray, k: int, colour: str) -> None:
         bbox={"boxstyle": "round,pad=0.2", "facecolor": colour, "edgecolor": "none"},
         zorder=8,
     )
+
+
+def _contours(ax: Axes, scenario: Scenario) -> None:
+    """The [terrain] ground as labelled contour lines of its altitude (AMSL), under the rest."""
+    terrain = scenario.terrain
+    assert terrain is not None
+    rows, cols = terrain.heights_m.shape
+    east = terrain.east0_m + terrain.step_m * np.arange(cols)
+    north = terrain.north0_m + terrain.step_m * np.arange(rows)
+    heights = terrain.heights_m + scenario.base.alt_amsl_m
+    if not np.isfinite(heights).any() or np.nanmax(heights) - np.nanmin(heights) < 1.0:
+        return  # flat ground: no line to draw
+    lines = ax.contour(east, north, heights, levels=10, colors="#9a8c7a", linewidths=0.6, zorder=0)
+    ax.clabel(lines, fontsize=6, fmt="%.0f m")
 
 
 def _disks_path(xy: np.ndarray, r: float) -> MplPath:

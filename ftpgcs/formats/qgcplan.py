@@ -139,6 +139,15 @@ def write_qgc_plan(path: Path, mission: Mission) -> None:
     write_text(path, qgc_plan_text(mission))
 
 
+def _lat_lon_e7(deg: float, limit_deg: float, path: Path, where: str) -> int:
+    """A latitude (limit 90) or longitude (limit 180) read from a file, as stored; a value out
+    of range (or not a number, or one whose e7 form overflows) is the file's error."""
+    if not -limit_deg <= deg <= limit_deg:
+        what = "latitude" if limit_deg == 90.0 else "longitude"
+        raise InputError(f"{path}: {where}: {what} {deg:g} is out of range")
+    return deg_e7(deg)
+
+
 def read_qgc_plan(path: Path, vehicle: int = 1, firmware: Firmware | None = None) -> Mission:
     """Read a .plan; the firmware comes from its firmwareType (3 ArduPilot, 12 or other PX4)."""
     try:
@@ -156,7 +165,14 @@ def read_qgc_plan(path: Path, vehicle: int = 1, firmware: Firmware | None = None
             firmware = known.firmware if known else Firmware.PX4
         lat, lon, alt = (float(v) for v in mission["plannedHomePosition"])
         home = MissionItem(
-            0, MavFrame.GLOBAL, MavCmd.NAV_WAYPOINT, 1, 1, x=deg_e7(lat), y=deg_e7(lon), z=alt
+            0,
+            MavFrame.GLOBAL,
+            MavCmd.NAV_WAYPOINT,
+            1,
+            1,
+            x=_lat_lon_e7(lat, 90.0, path, "plannedHomePosition"),
+            y=_lat_lon_e7(lon, 180.0, path, "plannedHomePosition"),
+            z=alt,
         )
         items = []
         for k, raw in enumerate(mission["items"], start=1):
@@ -178,8 +194,8 @@ def read_qgc_plan(path: Path, vehicle: int = 1, firmware: Firmware | None = None
                     param2=params[1],
                     param3=params[2],
                     param4=params[3],
-                    x=deg_e7(params[4]) if positional else 0,
-                    y=deg_e7(params[5]) if positional else 0,
+                    x=_lat_lon_e7(params[4], 90.0, path, f"mission item {k}") if positional else 0,
+                    y=_lat_lon_e7(params[5], 180.0, path, f"mission item {k}") if positional else 0,
                     z=params[6] if positional else 0.0,
                 )
             )

@@ -360,3 +360,27 @@ def start_mission(
     if started is None:  # every firmware marks the step that starts its mission
         raise ValueError(f"{pilot.firmware}: no start step is marked StepKind.MISSION")
     return started
+
+
+def set_current_item(link: Link, seq: int, last_ok: int, clock: Clock | None = None) -> int:
+    """MISSION_SET_CURRENT(``seq``), resent until MISSION_CURRENT says an item of ``seq`` to
+    ``last_ok`` is current (the copter may already have moved past instant items); returns
+    the sends. Raises CommandError when it never does: the copter flies from elsewhere."""
+    clock = clock or MonotonicClock()
+    for sends in range(1, RETRIES + 2):
+        link.send(encoder.mission_set_current_encode(link.sysid, AUTOPILOT_COMPID, seq))
+        deadline = clock.now() + ACK_TIMEOUT_S
+        while (left := deadline - clock.now()) > 0:
+            message = link.recv(left)
+            if (
+                message is not None
+                and message.get_type() == "MISSION_CURRENT"
+                and seq <= int(message.seq) <= last_ok
+            ):
+                return sends
+    raise CommandError(
+        link.sysid,
+        "MISSION_SET_CURRENT",
+        f"item {seq} never reported current ({RETRIES + 1} sends)",
+        Failure.NO_ANSWER,
+    )

@@ -240,6 +240,7 @@ def upload_fleet(
     progress: Callable[[int, int, int], None] | None = None,
     heartbeat_wait_s: float = HEARTBEAT_WAIT_S,
     enforce_fence: bool = False,
+    uploaded: Callable[[VehicleTarget, Mission], None] | None = None,
 ) -> list[VehicleOutcome]:
     """Upload (and verify) every mission concurrently; with ``start``, arm and start each.
 
@@ -249,7 +250,8 @@ def upload_fleet(
 
     The pymavlink protocol client runs over ``links``; ``uploader`` replaces it (the MAVSDK
     backend plugs in here). Starting needs ``links``. ``progress(vehicle, done, total)`` is
-    called from the vehicles' threads.
+    called from the vehicles' threads, and so is ``uploaded(target, mission)``, once per
+    vehicle, when its mission's items have first all gone out (``put_mission``'s).
     """
     if uploader is None and links is None:
         raise ValueError("give the links to upload over, or an uploader")
@@ -289,7 +291,13 @@ def upload_fleet(
                     if progress is not None:
                         progress(target.vehicle, done, total)
 
-                transfer = put_mission(link, mission.items, firmware, progress=report)
+                transfer = put_mission(
+                    link,
+                    mission.items,
+                    firmware,
+                    progress=report,
+                    uploaded=None if uploaded is None else lambda: uploaded(target, mission),
+                )
             if start and mission.flight_items:
                 assert links is not None
                 start_mission(links.link(target), firmware, takeoff_alt_m)

@@ -482,15 +482,24 @@ def put_mission(
     clock: Clock | None = None,
     progress: Progress | None = None,
     mission_type: MissionType = MissionType.MISSION,
+    uploaded: Callable[[], None] | None = None,
 ) -> TransferResult:
     """Upload, download back and compare: the mission (or fence) is on the vehicle exactly, or
-    this raises."""
+    this raises.
+
+    ``uploaded`` is called once, as soon as the first of the attempts has sent every item
+    (before its read-back): the moment a copter flying in AUTO starts on the new mission,
+    which the attempts after it (a read-back that differed, an ACK lost) only write again.
+    It may raise (an FtpgcsError other than MissionTransferError ends the upload)."""
     clock = clock or MonotonicClock()
     start = clock.now()
     copies = 1
+    pending = [uploaded] if uploaded is not None else []
     for attempt in range(1, TRANSFER_ATTEMPTS + 1):
         try:
-            result = _transfer(link, items, firmware, clock, progress, mission_type, copies)
+            result = _transfer(
+                link, items, firmware, clock, progress, mission_type, copies, pending
+            )
         except MissionTransferError as error:
             if error.kind is Failure.STALLED:
                 # The link lost enough for the vehicle to give up: from now on each item
@@ -526,9 +535,12 @@ def _transfer(
     progress: Progress | None,
     mission_type: MissionType,
     copies: int,
+    pending: list[Callable[[], None]],
 ) -> TransferResult:
     start = clock.now()
     sent = upload(link, items, clock, progress, mission_type, copies)
+    while pending:
+        pending.pop()()
     read = download(link, clock, mission_type, copies)
     problems = differences(items, read, firmware)
     if problems and sent.late_nak is not None:

@@ -95,6 +95,15 @@ class _Memo:
     def __init__(self, problem: Problem) -> None:
         self.tree = problem.sensor_tree
         self.flown: dict[tuple[int, tuple[Leg, ...]], _Flown] = {}
+        self.hideable: NDArray[np.bool_] | None = None
+        """Over terrain, the sensors the ground may hide from their cylinder (the others'
+        pairs need no line of sight sampled)."""
+        sight = problem.sight
+        if sight is not None:
+            ground = np.zeros(problem.n) if problem.ground_m is None else problem.ground_m
+            sensors = np.column_stack([problem.xy_m, ground])
+            r, h0 = problem.full_disk_radius_m, problem.fleet.min_alt_m
+            self.hideable = sight.may_hide(sensors, r, h0)
 
     def remember(self, key: tuple[int, tuple[Leg, ...]], flown: _Flown) -> None:
         if len(self.flown) >= self._MAX_VEHICLES:
@@ -123,7 +132,7 @@ def evaluate(problem: Problem, fleet_legs: Sequence[Sequence[Leg]] | FlightPlan)
     keys = [(k, tuple(legs)) for k, legs in enumerate(fleet_legs)]
     known = [memo.flown.get(key) for key in keys]
     todo = [key for key, one in zip(keys, known, strict=True) if one is None]
-    fresh = dict(zip(todo, _fly(problem, memo.tree, todo), strict=True)) if todo else {}
+    fresh = dict(zip(todo, _fly(problem, memo, todo), strict=True)) if todo else {}
     for key, one in fresh.items():
         memo.remember(key, one)
     flown = [fresh[key] if one is None else one for key, one in zip(keys, known, strict=True)]
@@ -138,9 +147,10 @@ def evaluate(problem: Problem, fleet_legs: Sequence[Sequence[Leg]] | FlightPlan)
 
 
 def _fly(
-    problem: Problem, tree: cKDTree, vehicles: Sequence[tuple[int, tuple[Leg, ...]]]
+    problem: Problem, memo: _Memo, vehicles: Sequence[tuple[int, tuple[Leg, ...]]]
 ) -> list[_Flown]:
     """Fly these vehicles (index k, legs), all their legs at once."""
+    tree = memo.tree
     fleet = problem.fleet
     r = problem.disk_radius_m
     h, h0 = fleet.cruise_alt_m, fleet.min_alt_m
@@ -172,7 +182,25 @@ def _fly(
             leg = np.repeat(np.arange(len(legs)), counts)
             sensor = np.concatenate([np.asarray(x, dtype=np.int64) for x in near if x])
             seconds = np.asarray(durations)[leg]
-            got = pair_data(start[leg], end[leg], seconds, xy[sensor], problem.radio, r, h0, h)
+            ground = None if problem.ground_m is None else problem.ground_m[sensor]
+            got = pair_data(
+                start[leg], end[leg], seconds, xy[sensor], problem.radio, r, h0, h, ground
+            )
+            if memo.hideable is not None and memo.hideable[sensor].any():
+                # Again where the ground may be in the way, counting only what is seen.
+                rows = np.flatnonzero(memo.hideable[sensor])
+                got[rows] = pair_data(
+                    start[leg[rows]],
+                    end[leg[rows]],
+                    seconds[rows],
+                    xy[sensor[rows]],
+                    problem.radio,
+                    r,
+                    h0,
+                    h,
+                    None if ground is None else ground[rows],
+                    problem.sight,
+                )
             # Pairs come in leg order, so each sensor's sum adds up as the flights go.
             np.add.at(collected, (vehicle[leg], sensor), got)
     out = []
@@ -186,6 +214,8 @@ def _violations(
     problem: Problem, tree: cKDTree, vehicles: Sequence[tuple[int, tuple[Leg, ...]]]
 ) -> dict[int, tuple[str, ...]]:
     """Moves the model forbids, in flight order, by vehicle index k (none: no entry)."""
+    if problem.draped:
+        return _draped_violations(problem, vehicles)
     fleet = problem.fleet
     h_low = fleet.cruise_alt_m - _ALT_TOL_M
     # Which legs leave the cruise altitude, and so must start inside a disk: one query.
@@ -216,6 +246,29 @@ def _violations(
                 violations.append(f"{where} leaves the cruise altitude outside any data area")
             if min(leg.start[2], leg.end[2]) < fleet.min_alt_m - _ALT_TOL_M:
                 violations.append(f"{where} goes below the lowest dive altitude h0")
+        if violations:
+            by_vehicle[k] = tuple(violations)
+    return by_vehicle
+
+
+def _draped_violations(
+    problem: Problem, vehicles: Sequence[tuple[int, tuple[Leg, ...]]]
+) -> dict[int, tuple[str, ...]]:
+    """Over real ground legs climb and descend with it (planning/terrain.py checks their
+    clearance); what stays forbidden is a dive below h0 above its own sensor's ground."""
+    ground = problem.ground_m
+    h0 = problem.fleet.min_alt_m - _ALT_TOL_M
+    by_vehicle: dict[int, tuple[str, ...]] = {}
+    for k, legs in vehicles:
+        violations = [
+            f"{_where(k, j, leg)} goes below the lowest dive altitude h0 above its sensor"
+            for j, leg in enumerate(legs)
+            if leg.kind in (LegKind.DIVE, LegKind.HOVER, LegKind.CLIMB)
+            and leg.sensor is not None
+            and min(leg.start[2], leg.end[2])
+            - (0.0 if ground is None else float(ground[leg.sensor]))
+            < h0
+        ]
         if violations:
             by_vehicle[k] = tuple(violations)
     return by_vehicle

@@ -45,6 +45,7 @@ from ftpgcs.errors import ScenarioError
 from ftpgcs.planning.plan import Leg, LegKind
 from ftpgcs.planning.wind import (
     STILL_AIR,
+    Airframe,
     Wind,
     ground_speed_m_s,
     ground_speed_sideslip_m_s,
@@ -131,6 +132,17 @@ class AutopilotParams:
 
 
 OVERRIDABLE = tuple(f.name for f in fields(AutopilotParams))
+
+
+def airframe_of(params: AutopilotParams) -> Airframe:
+    """The terms of ``params`` the planners fly a wind with (carried in Problem.flight.air,
+    so that planning reads no firmware table)."""
+    return Airframe(
+        params.max_airspeed_m_s,
+        params.sideslip_exponent,
+        params.cruise_factor,
+        params.cruise_drag_s_m,
+    )
 
 
 def with_overrides(params: AutopilotParams, overrides: dict[str, float] | None) -> AutopilotParams:

@@ -20,6 +20,7 @@ from ftpgcs.planning.hovers import FittedHovers, fit_hovers
 from ftpgcs.planning.plan import Leg, LegKind
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.route import Stop, legs_for
+from ftpgcs.planning.travel import leg_s
 
 MAX_FIT_ROUNDS = 6
 
@@ -64,11 +65,11 @@ def fit_stops(
 
 
 def flown_times_s(problem: Problem, fleet_legs: Sequence[Sequence[Leg]]) -> list[float]:
-    """Each vehicle's time in the paper's model as ``problem.flight`` flies it: its legs, every
-    stop held as the autopilot holds it, every other hover point flown through."""
+    """Each vehicle's time in the paper's model as ``problem.flight`` flies it: its legs (in
+    ``problem.wind``, travel.leg_s), every stop held as the autopilot holds it, every other
+    hover point flown through."""
     rules = problem.flight
     fit = fit_stops(problem, fleet_legs, rules.acceptance_radius_m)
-    fleet = problem.fleet
     times = []
     for k, legs in enumerate(fleet_legs):
         total = 0.0
@@ -77,7 +78,7 @@ def flown_times_s(problem: Problem, fleet_legs: Sequence[Sequence[Leg]]) -> list
                 if j in fit.stops[k]:
                     total += rules.stop_s(fit.hover_s.get((k, j), 0.0))
                 continue
-            total += leg.duration_s(fleet)
+            total += leg_s(problem, leg)
         times.append(total)
     return times
 

@@ -72,7 +72,8 @@ def fit_hovers(
     hovers = [fleet_legs[k][j] for k, j in where]
     sensor = np.array([leg.sensor for leg in hovers], dtype=np.int64)
     at = np.array([leg.start for leg in hovers], dtype=float).reshape(-1, 3)
-    c = hover_rates(at, problem.xy_m[sensor], problem.radio)
+    ground = None if problem.ground_m is None else problem.ground_m[sensor]
+    c = hover_rates(at, problem.xy_m[sensor], problem.radio, ground)
     data = np.array([leg.hover_s for leg in hovers], dtype=float) * c
     planned = np.bincount(sensor, weights=data, minlength=problem.n)
     shares = np.bincount(sensor, minlength=problem.n)

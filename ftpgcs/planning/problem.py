@@ -11,13 +11,14 @@ import math
 import numbers
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from ftpgcs.errors import ScenarioError
-from ftpgcs.planning.wind import STILL_AIR, Wind
+from ftpgcs.planning.wind import NO_AIRFRAME, STILL_AIR, Airframe, Wind
 
 
 def _finite(name: str, value: float) -> None:
@@ -91,8 +92,29 @@ class Fleet:
     min_alt_m: float
     horizontal_speed_m_s: float
     vertical_speed_m_s: float
+    battery_swap_s: float | None = None
+    """Time on the ground between two sorties of a copter (landed to taken off again). None:
+    no campaign, one sortie per copter (a scenario's [fleet] battery_swap_s or max_sorties
+    asks for one, planning/sorties.py)."""
+    max_sorties: int | None = None
+    """The most sorties one copter flies in a campaign (its batteries); None: no limit."""
 
     def __post_init__(self) -> None:
+        if self.battery_swap_s is not None:
+            _finite("fleet.battery_swap_s", self.battery_swap_s)
+            if self.battery_swap_s < 0:
+                raise ScenarioError(
+                    f"must be >= 0 s, got {self.battery_swap_s!r}", field="fleet.battery_swap_s"
+                )
+        if self.max_sorties is not None:
+            whole = isinstance(self.max_sorties, numbers.Integral) and not isinstance(
+                self.max_sorties, bool
+            )
+            if not whole or self.max_sorties < 1:
+                raise ScenarioError(
+                    f"must be a whole number >= 1, got {self.max_sorties!r}",
+                    field="fleet.max_sorties",
+                )
         if isinstance(self.vehicles, bool) or not isinstance(self.vehicles, numbers.Integral):
             raise ScenarioError(
                 f"must be a whole number, got {self.vehicles!r}", field="fleet.vehicles"
@@ -125,6 +147,9 @@ class Sensor:
     east_m: float
     north_m: float
     data: float
+    ground_m: float = 0.0
+    """Its ground, in metres up from the base's ground (0: the paper's flat field). Its
+    data-collection cylinder stands on it."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, str) or not self.id:
@@ -133,6 +158,7 @@ class Sensor:
             _finite("east_m", self.east_m)
             _finite("north_m", self.north_m)
             _positive("data", self.data)
+            _finite("alt_amsl_m", self.ground_m)
         except ScenarioError as error:
             raise ScenarioError(error.problem, field=error.field, sensor=self.id) from None
 
@@ -144,11 +170,14 @@ class FlightRules:
     ``acceptance_radius_m`` (a): every waypoint it passes without stopping is cut by a chord
     from a before it to a after it. ``min_stop_s``: the shortest hover it holds (a stop).
     ``hover_step_s``: the step its hover times are rounded up to (0: any time).
+    ``air``: its airspeed cap and cruise, for the planners' times in Problem.wind
+    (planning/travel.py); the default knows none, and a wind then changes no planner's time.
     """
 
     acceptance_radius_m: float = 0.0
     min_stop_s: float = 0.0
     hover_step_s: float = 0.0
+    air: Airframe = NO_AIRFRAME
 
     def __post_init__(self) -> None:
         for name in ("acceptance_radius_m", "min_stop_s", "hover_step_s"):
@@ -165,6 +194,21 @@ class FlightRules:
         return max(held, self.min_stop_s)
 
 
+class Sight(Protocol):
+    """Line of sight over the ground, as the evaluator asks for it (points in local metres,
+    heights up from the base's ground)."""
+
+    def visible(
+        self, copter_m: NDArray[np.float64], sensor_m: NDArray[np.float64]
+    ) -> NDArray[np.bool_]:
+        """Per row of (k, 3) points: does the copter see the sensor?"""
+        ...
+
+    def may_hide(self, sensor_m: NDArray[np.float64], r_m: float, h0_m: float) -> NDArray[np.bool_]:
+        """Per (n, 3) sensor: can the ground hide it from a copter in its cylinder?"""
+        ...
+
+
 @dataclass(frozen=True)
 class Problem:
     """A whole instance: the paper's S, V, R, W, gamma0, alpha, m, h, h0, v_f, v_h; s0 = origin.
@@ -179,6 +223,10 @@ class Problem:
 
     ``wind`` is the wind the plan is made for (still air by default): expected times fly
     each leg at its wind-triangle ground speed (planning/wind.py, planning/flight_time.py).
+
+    ``draped``: legs are flown over real ground (planning/terrain.py), with altitudes up from
+    the base's ground and every sensor's cylinder on its own ``ground_m``; the flat model's
+    rules on the cruise altitude (no diagonal legs) give way to the terrain clearance.
     """
 
     radio: Radio
@@ -187,6 +235,10 @@ class Problem:
     position_error_m: float = 0.0
     flight: FlightRules = field(default_factory=FlightRules)
     wind: Wind = STILL_AIR
+    draped: bool = False
+    sight: Sight | None = None
+    """Over terrain (planning/terrain.py's Terrain): data counts only where the line from
+    the copter to the sensor clears the ground. None: every point sees every sensor."""
 
     def __post_init__(self) -> None:
         if not self.sensors:
@@ -281,6 +333,20 @@ class Problem:
         """A k-d tree of ``xy_m``, built once: the evaluator and the mission builder ask it
         which sensor is near a point for every leg they fly."""
         return cKDTree(self.xy_m)
+
+    @cached_property
+    def ground_m(self) -> NDArray[np.float64] | None:
+        """Each sensor's ground (n,), up from the base's; None on a flat field (all 0)."""
+        ground = np.array([s.ground_m for s in self.sensors], dtype=float)
+        return ground if ground.any() else None
+
+    def flat(self) -> Problem:
+        """The same field in the paper's model: every sensor on flat ground at the base's,
+        as planners see a draped field (each altitude up from the ground under the copter)."""
+        if self.ground_m is None and not self.draped:
+            return self
+        sensors = tuple(replace(s, ground_m=0.0) for s in self.sensors)
+        return replace(self, sensors=sensors, draped=False, sight=None)
 
     @cached_property
     def data(self) -> NDArray[np.float64]:

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ftpgcs.planning.problem import Radio
+from ftpgcs.planning.problem import Radio, Sight
 
 FloatArray = NDArray[np.float64]
 
@@ -81,15 +81,25 @@ def pair_data(
     r_m: float,
     h0_m: float,
     h_m: float,
+    sensor_ground_m: FloatArray | None = None,
+    sight: Sight | None = None,
 ) -> FloatArray:
     """Per row, the data one sensor gives on one straight leg flown at constant speed.
 
     Rows are (leg, sensor) pairs: ``start_m`` and ``end_m`` (k, 3), ``duration_s`` (k,),
     ``sensor_xy_m`` (k, 2). A hover is a leg with ``start == end``. This is ``leg_data`` for
-    many legs at once, with the same arithmetic row by row.
+    many legs at once, with the same arithmetic row by row. With ``sensor_ground_m`` (k,),
+    each sensor stands on its own ground: heights (and its cylinder) are measured from it.
+    With ``sight``, the rate is 0 wherever the copter does not see the sensor.
     """
     start = np.asarray(start_m, dtype=float).reshape(-1, 3)
     end = np.asarray(end_m, dtype=float).reshape(-1, 3)
+    base = np.zeros(len(start))  # each row's sensor's ground
+    if sensor_ground_m is not None:
+        base = np.asarray(sensor_ground_m, dtype=float).reshape(-1)
+        lift = np.zeros((len(start), 3))
+        lift[:, 2] = base
+        start, end = start - lift, end - lift
     duration = np.asarray(duration_s, dtype=float).reshape(-1)
     sensors = np.asarray(sensor_xy_m, dtype=float).reshape(-1, 2)
     out = np.zeros(len(sensors))
@@ -103,6 +113,9 @@ def pair_data(
         s = start[hover]
         d = np.sqrt(np.sum((sensors[hover] - s[:, :2]) ** 2, axis=1) + s[:, 2] ** 2)
         out[hover] = rate(d, radio) * duration[hover]
+        if sight is not None:
+            seen = _seen(sight, s, sensors[hover], base[hover])
+            out[hover] = np.where(seen, out[hover], 0.0)
     moving = np.flatnonzero(live & ~still)
     fractions = np.linspace(0.0, 1.0, _PANELS + 1)[None, :]
     for at in range(0, len(moving), _PAIRS_PER_BLOCK):
@@ -117,8 +130,29 @@ def pair_data(
         rel = points[..., :2] - sensors[rows][:, None, None, :]
         d = np.sqrt(np.sum(rel**2, axis=-1) + points[..., 2] ** 2)
         weighted = rate(d, radio) * _WEIGHTS[None, None, :] * half[:, :, None]
+        if sight is not None:
+            # Each quadrature node counts where it sees its sensor: a ridge's edge is
+            # resolved to a node, 1/96 of the chord (a metre or two).
+            nodes = points.reshape(len(rows), -1, 3)
+            seen = _seen(
+                sight,
+                nodes.reshape(-1, 3),
+                np.repeat(sensors[rows], nodes.shape[1], axis=0),
+                np.repeat(base[rows], nodes.shape[1]),
+            )
+            weighted = weighted * seen.reshape(weighted.shape)
         out[rows] = np.sum(weighted, axis=(1, 2)) * duration[rows]
     return out
+
+
+def _seen(
+    sight: Sight, lifted_m: FloatArray, sensor_xy_m: FloatArray, ground_m: FloatArray
+) -> NDArray[np.bool_]:
+    """``sight`` of copter points given up from each sensor's ground (as ``pair_data``
+    flies them), back in the grid's heights."""
+    copter = lifted_m.copy()
+    copter[:, 2] += ground_m
+    return sight.visible(copter, np.column_stack([sensor_xy_m, ground_m]))
 
 
 def leg_data(
@@ -130,11 +164,12 @@ def leg_data(
     r_m: float,
     h0_m: float,
     h_m: float,
+    sensor_ground_m: FloatArray | None = None,
 ) -> FloatArray:
     """Data gathered from each sensor while flying a straight leg at constant speed.
 
     ``start_m`` and ``end_m`` are (east, north, up) points; ``sensor_xy_m`` is (k, 2). A hover
-    is a leg with ``start == end``.
+    is a leg with ``start == end``. ``sensor_ground_m`` (k,): as in ``pair_data``.
     """
     start = np.asarray(start_m, dtype=float).reshape(3)
     end = np.asarray(end_m, dtype=float).reshape(3)
@@ -149,6 +184,7 @@ def leg_data(
         r_m,
         h0_m,
         h_m,
+        sensor_ground_m,
     )
 
 
@@ -159,8 +195,15 @@ def hover_rate(point_m: ArrayLike, sensor_xy_m: ArrayLike, radio: Radio) -> floa
     return float(rate(math.hypot(p[0] - s[0], p[1] - s[1], p[2]), radio))
 
 
-def hover_rates(points_m: FloatArray, sensor_xy_m: FloatArray, radio: Radio) -> FloatArray:
-    """C at each (k, 3) hover point for its (k, 2) sensor, as ``pair_data`` computes it."""
+def hover_rates(
+    points_m: FloatArray,
+    sensor_xy_m: FloatArray,
+    radio: Radio,
+    sensor_ground_m: FloatArray | None = None,
+) -> FloatArray:
+    """C at each (k, 3) hover point for its (k, 2) sensor, as ``pair_data`` computes it
+    (with ``sensor_ground_m``, heights measured from each sensor's ground)."""
     p = np.asarray(points_m, dtype=float).reshape(-1, 3)
     s = np.asarray(sensor_xy_m, dtype=float).reshape(-1, 2)
-    return rate(np.sqrt(np.sum((s - p[:, :2]) ** 2, axis=1) + p[:, 2] ** 2), radio)
+    z = p[:, 2] if sensor_ground_m is None else p[:, 2] - np.asarray(sensor_ground_m).reshape(-1)
+    return rate(np.sqrt(np.sum((s - p[:, :2]) ** 2, axis=1) + z**2), radio)

@@ -23,6 +23,9 @@ routes are mostly given):
 
 A sensor a flying copter has half collected is counted as wholly still to collect: its
 hover may be longer than needed, never shorter.
+
+In Problem.wind every gap is timed in it (travel.py: a gap's time times its heading's
+slowdown) and so are the routes' times; in still air nothing changes.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from ftpgcs.planning.plan import Leg, Point
 from ftpgcs.planning.pps import PpsSolution, ppsa
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.route import Stop, legs_for
+from ftpgcs.planning.travel import legs_s, slowdown, windy
 from ftpgcs.planning.tspn import optimise_touching_points
 from ftpgcs.planning.vrp import Visits
 
@@ -74,7 +78,7 @@ class Replan:
     taken: tuple[tuple[int, ...], ...]
     """The orphans each copter took over."""
     time_s: tuple[float, ...]
-    """Each copter's remaining time, paper model."""
+    """Each copter's remaining time, paper model (in Problem.wind, travel.py)."""
     evaluation: Evaluation
     """The new legs flown over the sensors still to collect (their indices: ``sensors``)."""
     sensors: tuple[int, ...]
@@ -135,6 +139,8 @@ def _replan(
     if not sensors:  # nothing left to collect: everyone goes home
         home = tuple(legs_for([], problem.fleet, f.at_m) for f in flying)
         times = tuple(sum(leg.duration_s(problem.fleet) for leg in legs) for legs in home)
+        if windy(problem):
+            times = tuple(legs_s(problem, legs) for legs in home)
         nothing = Evaluation(times, np.zeros((len(flying), 0)), np.zeros(0), ())
         return Replan(
             tuple(f.vehicle for f in flying), home, tuple(() for _ in flying), times, nothing, ()
@@ -172,11 +178,14 @@ def _replan(
     ]
     orphan_set = set(orphans)
     taken = tuple(tuple(sensors[i] for i in route if sensors[i] in orphan_set) for route in routes)
+    times = result.vehicle_time_s
+    if windy(sub):
+        times = tuple(legs_s(sub, vehicle_legs) for vehicle_legs in fitted.legs)
     return Replan(
         tuple(f.vehicle for f in flying),
         tuple(back),
         taken,
-        result.vehicle_time_s,
+        times,
         result,
         sensors,
     )
@@ -194,6 +203,7 @@ class _Model:
 
     def __init__(self, problem: Problem, visits: Visits, starts: Sequence[Point]) -> None:
         fleet = problem.fleet
+        self.problem, self.windy = problem, windy(problem)
         self.v_f = fleet.horizontal_speed_m_s
         self.xy = problem.xy_m
         self.rho = visits.rho_m
@@ -214,7 +224,10 @@ class _Model:
     def gap_s(self, k: int, a: int | None, b: int | None) -> float:
         ax, ay, ra = self._where(k, a)
         bx, by, rb = self._where(k, b)
-        return max(math.hypot(ax - bx, ay - by) - 0.5 * (ra + rb), 0.0) / self.v_f
+        still = max(math.hypot(ax - bx, ay - by) - 0.5 * (ra + rb), 0.0) / self.v_f
+        if not self.windy:
+            return still
+        return still * slowdown(self.problem, bx - ax, by - ay)
 
     def time_s(self, k: int, route: Sequence[int]) -> float:
         nodes: list[int | None] = [None, *route, _BASE]

@@ -65,3 +65,21 @@ def legs_for(stops: Sequence[Stop], fleet: Fleet, start: Point | None = None) ->
         legs.append(Leg(LegKind.RETURN, here, home))
     legs.append(Leg(LegKind.LAND, home, (0.0, 0.0, 0.0)))
     return tuple(legs)
+
+
+def stops_of(legs: Sequence[Leg], least_hover_s: float = 0.0) -> list[Stop]:
+    """The stops ``legs_for`` made ``legs`` from (a route flown from the base): each transit's
+    end a stop, a dive or hover there its visit. A visit keeps a hover of at least
+    ``least_hover_s``, so that a fit of the hovers has a leg to size (0: as the legs say)."""
+    stops: list[Stop] = []
+    for leg in legs:
+        if leg.kind is LegKind.TRANSIT:
+            stops.append(Stop(leg.end[0], leg.end[1]))
+        elif leg.kind in (LegKind.DIVE, LegKind.HOVER) and leg.sensor is not None:
+            if not stops or (stops[-1].east_m, stops[-1].north_m) != leg.start[:2]:
+                stops.append(Stop(leg.start[0], leg.start[1]))  # a visit right over the base
+            last = stops[-1]
+            alt = leg.end[2] if leg.kind is LegKind.DIVE else leg.start[2]
+            hover = max(leg.hover_s, last.hover_s, least_hover_s)
+            stops[-1] = Stop(last.east_m, last.north_m, leg.sensor, alt, hover)
+    return stops

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -27,8 +28,17 @@ from ftpgcs.planning.pps import (
     ppsa,
 )
 from ftpgcs.planning.problem import Problem
-from ftpgcs.planning.route import Stop, legs_for
+from ftpgcs.planning.route import Stop, legs_for, stops_of
+from ftpgcs.planning.sorties import (
+    Campaign,
+    SortieTime,
+    cut_route,
+    relocate,
+    schedule,
+    timeline,
+)
 from ftpgcs.planning.tour import candidate_tours, lkh_tspn, retoured
+from ftpgcs.planning.travel import legs_s, oriented, windy
 from ftpgcs.planning.tspn import tspn_candidates
 from ftpgcs.planning.vrp import (
     ROUTING_SHARES_OF_RADIUS,
@@ -43,6 +53,7 @@ from ftpgcs.planning.vrp import (
     rebalance,
     routing_model,
 )
+from ftpgcs.planning.wind import STILL_AIR
 
 Planner = Callable[[Problem], FlightPlan]
 
@@ -114,6 +125,11 @@ DEEPEN_WORTH_S = 3.0
 """A stop shorter than this costs more (braking, the hover, accelerating) than moving the
 visit deeper until the legs gather its data (flown.deepen_stops)."""
 
+CALM_HOVER_S = 1e-3
+"""The least hover a visit of the still-air plan keeps when it is flown again in a wind: a
+hover leg for the fit to size (it needs what it needed in still air: data does not depend on
+the wind)."""
+
 FTPM_CHECK_MAX_N = 150
 """Up to this many sensors plan_vrp also plans FTPM itself (its grid grows as n^2) and keeps
 it when it is shorter; above, FTPM's split of plan_vrp's own tour stands in for it."""
@@ -145,8 +161,11 @@ def _fly_share(
     single = replace(problem.fleet, vehicles=1)
     sub = replace(problem, fleet=single, sensors=tuple(problem.sensors[i] for i in sensors))
     tour = ftpsa_tour(sub, _share(pps, sensors), tspn)
-    fitted = fit_hovers(sub, [legs_for(tour.stops, sub.fleet)], keep_unneeded=True)
-    route = [replace(stop, sensor=sensors[stop.sensor or 0]) for stop in tour.stops]
+    stops = oriented(sub, tour.stops)
+    fitted = fit_hovers(sub, [legs_for(stops, sub.fleet)], keep_unneeded=True)
+    route = [replace(stop, sensor=sensors[stop.sensor or 0]) for stop in stops]
+    if windy(sub):
+        return legs_s(sub, fitted.legs[0]), route
     return fitted.result.vehicle_time_s[0], route
 
 
@@ -205,11 +224,14 @@ def plan_vrp(problem: Problem) -> FlightPlan:
     - the best so far with short stops turned into deeper visits (flown.deepen_stops);
     - the best so far with every dive's depth chosen for its legs as drawn
       (depths.settle_depths);
-    - FTPM itself, up to FTPM_CHECK_MAX_N sensors.
+    - FTPM itself, up to FTPM_CHECK_MAX_N sensors;
+    - in a wind (travel.windy), the plan this makes in still air, its routes flown the
+      shorter way round.
 
-    They are ranked by their longest mission as ``problem.flight`` flies them (flown.py),
-    then by the total: never longer that way than FTPM's plan (or, on large fields, than
-    FTPM's split of the same tour).
+    They are ranked by their longest mission as ``problem.flight`` flies them (flown.py) in
+    ``problem.wind`` (travel.py), then by the total: never longer that way than FTPM's plan
+    (or, on large fields, than FTPM's split of the same tour), nor, in a wind, than the
+    still-air plan.
     """
     pps = ppsa(problem, paper_grid(problem, BOUNDED_GRID_N))
     visit_bounds = pps_lower_bound(problem)
@@ -282,6 +304,13 @@ def plan_vrp(problem: Problem) -> FlightPlan:
             consider(moved)
             if problem.n <= VRP_MAX_N:  # and each share toured afresh, as the routing's are
                 consider([cost([s.sensor for s in r if s.sensor is not None])[1] for r in moved])
+    if windy(problem):
+        # The still-air plan, each route flown the shorter way round in the wind: routing
+        # on the wind's asymmetric times does not always find it again (on one 12-sensor
+        # field of bench wind's generator it was 14 % shorter in the wind), and it must not
+        # be lost.
+        calm = plan_vrp(replace(problem, wind=STILL_AIR))
+        consider([stops_of(v.legs, CALM_HOVER_S) for v in calm.vehicles])
     _, routes, _ = min(ranked, key=lambda c: c[0])
     consider(deepen_stops(problem, routes, DEEPEN_WORTH_S))
     _, routes, _ = min(ranked, key=lambda c: c[0])
@@ -332,11 +361,20 @@ def certify(
     The hovers come out no longer than the planner's, which counted in-flight data low.
     Where the model is stretched (a base under a disk) a hover may have to grow; the plan
     says so in its notes. A sensor left short with nobody hovering there is an error.
+
+    In a wind (travel.windy) every route is flown the way round that is shorter in it, and
+    each vehicle's time is its legs' time in the wind (travel.legs_s): the plans a planner
+    keeps are compared in the wind. In still air nothing of this changes a bit.
     """
     fleet = problem.fleet
+    if windy(problem):
+        routes = [oriented(problem, route) for route in routes]
     legs = [list(legs_for(route, fleet)) for route in routes]
     fitted = fit_hovers(problem, legs, keep_unneeded=True)
     result = fitted.result
+    times = result.vehicle_time_s
+    if windy(problem):
+        times = tuple(legs_s(problem, vehicle_legs) for vehicle_legs in fitted.legs)
     notes = tuple(
         f"hover at sensor {problem.sensors[i].id!r} is longer than {algorithm} planned: "
         "its in-flight estimate was high"
@@ -345,7 +383,7 @@ def certify(
     vehicles = tuple(
         VehiclePlan(
             tuple(vehicle_legs),
-            result.vehicle_time_s[k],
+            times[k],
             {int(i): float(result.collected[k, i]) for i in np.flatnonzero(result.collected[k])},
         )
         for k, vehicle_legs in enumerate(fitted.legs)
@@ -358,3 +396,171 @@ def certify(
         notes,
         problem.position_error_m,
     )
+
+
+RELOCATE_MOVES_PER_SORTIE = 4
+"""The most visits moved between sorties, per sortie of the campaign: each move costs a
+few dozen sortie times as flown."""
+
+CAMPAIGN_BISECTIONS = 12
+"""Steps of the bisection for the tour's balanced sorties: to 1/4096 of the battery."""
+
+
+def plan_campaign(
+    problem: Problem,
+    time_s: SortieTime,
+    endurance_s: float,
+    algorithm: str = DEFAULT_ALGORITHM,
+    today: FlightPlan | None = None,
+) -> Campaign:
+    """The fleet's campaign of sorties with the earliest end (the last landing, swaps of
+    ``problem.fleet.battery_swap_s`` between a copter's sorties), every sortie within
+    ``endurance_s`` as ``time_s`` flies it (sorties.py).
+
+    When every mission of ``today``'s plan (the named algorithm's, planned here unless
+    given) keeps to the endurance, that plan is the campaign, to the bit: one sortie per
+    copter. Otherwise the best of, each certified (hovers sized by the evaluator) and timed
+    again as flown:
+
+    - "routes split": today's routes, each cut into sorties that fit a battery
+      (sorties.cut_route), each copter flying the pieces of its own route;
+    - "tour cut": one tour of the whole field (ftpsa.py) cut into the fewest sorties that
+      fit, handed to the copters longest first (sorties.schedule);
+    - "tour balanced": the same tour cut into at most copters x sorties-per-copter pieces
+      of the least longest time as flown (a bisection on the battery the cut is given);
+    - "routed for M copters": the algorithm's plan for M = copters x sorties-per-copter
+      copters, each route cut where it is still too long, scheduled longest first;
+    - the best so far with each sortie toured afresh (LKH) where that flies shorter, then
+      with visits moved off the copter that lands last (sorties.relocate).
+    """
+    fleet = problem.fleet
+    m = fleet.vehicles
+    swap_s = fleet.battery_swap_s or 0.0
+    today = plan(problem, algorithm) if today is None else today
+    times = [time_s(v.legs) for v in today.vehicles]
+    if max(times) <= endurance_s:
+        who = [(k + 1, 1) for k in range(m)]
+        sorties = timeline(times, who, swap_s)
+        return Campaign(today, sorties, swap_s, endurance_s, "one sortie per copter")
+    pps = ppsa(problem, paper_grid(problem, BOUNDED_GRID_N))
+    visit_bounds = pps_lower_bound(problem)
+    paper_bound = paper_lower_bound_s(problem, pps.time_s)
+    best: Campaign | None = None
+    tried: list[tuple[str, float]] = []
+    r = problem.disk_radius_m
+
+    def nearest(stop: Stop) -> Stop:
+        # PPSA's visit of the sensor moved to the side of its disk that faces the base: its
+        # depth in from the edge, its dive and hover (limits.check_round_trips times it).
+        i = stop.sensor
+        if i is None:
+            return stop
+        east, north = problem.xy_m[i]
+        gap = math.hypot(east, north)
+        reach = max(gap - max(r - float(pps.depth_m[i]), 0.0), 0.0)
+        scale = reach / gap if gap > 0 else 0.0
+        alt = fleet.cruise_alt_m - float(pps.dive_m[i])
+        return Stop(east * scale, north * scale, i, alt, max(float(pps.hover_s[i]), CALM_HOVER_S))
+
+    def consider(method: str, routes: list[list[Stop]], owners: list[int] | None) -> None:
+        nonlocal best
+        certified = certify(problem, "vrp", routes, paper_bound, visit_bounds)
+        flown = [time_s(v.legs) for v in certified.vehicles]
+        if max(flown) > endurance_s:  # the evaluator's hovers made a sortie too long
+            return
+        if owners is not None and (
+            fleet.max_sorties is None or max(owners.count(k) for k in owners) <= fleet.max_sorties
+        ):
+            counts: dict[int, int] = {}
+            who = []
+            for k in owners:
+                counts[k] = counts.get(k, 0) + 1
+                who.append((k, counts[k]))
+        else:
+            who = schedule(flown, m, swap_s, fleet.max_sorties)
+        # In the copters' order, each one's sorties in number order: the files' order.
+        order = sorted(range(len(routes)), key=lambda k: who[k])
+        campaign_plan = replace(
+            certified,
+            algorithm=f"{today.algorithm} campaign",  # formats/plot.py reads the suffix
+            vehicles=tuple(certified.vehicles[k] for k in order),
+            notes=(*certified.notes, f"sorties: {method}"),
+        )
+        sorties = timeline([flown[k] for k in order], [who[k] for k in order], swap_s)
+        found = Campaign(campaign_plan, sorties, swap_s, endurance_s, method)
+        tried.append((method, found.end_s))
+        if best is None or found.end_s < best.end_s:
+            best = found
+
+    # Today's routes, split: the obvious campaign (and the baseline the others must beat).
+    split: list[list[Stop]] = []
+    owners: list[int] = []
+    for k, vehicle in enumerate(today.vehicles, start=1):
+        route = stops_of(vehicle.legs, CALM_HOVER_S)
+        for piece in cut_route(route, problem, time_s, endurance_s, nearest):
+            split.append(piece)
+            owners.append(k)
+    consider("routes split", split, owners)
+    tour = ftpsa_tour(problem.with_vehicles(1), pps)
+    stops = list(tour.stops)
+    pieces = cut_route(stops, problem, time_s, endurance_s, nearest)
+    consider("tour cut", pieces, None)
+    per_copter = -(-len(pieces) // m)
+    # The same tour in copters x sorties-per-copter pieces of the least longest time as
+    # flown: a bisection on the battery the greedy cut is given.
+    balanced, low, high = pieces, 0.0, endurance_s
+    for _ in range(CAMPAIGN_BISECTIONS):
+        middle = 0.5 * (low + high)
+        try:
+            cut = cut_route(stops, problem, time_s, middle, nearest)
+        except InputError:  # a visit alone is longer than that
+            cut = None
+        if cut is not None and len(cut) <= m * per_copter:
+            balanced, high = cut, middle
+        else:
+            low = middle
+    if balanced is not pieces:
+        consider("tour balanced", balanced, None)
+    # The algorithm's plan for as many copters as there are sorties to fly, each copter then
+    # flying that many of its routes: the routing balances the sorties themselves.
+    wide = plan(problem.with_vehicles(m * per_copter), algorithm)
+    routes = []
+    for vehicle in wide.vehicles:
+        route = stops_of(vehicle.legs, CALM_HOVER_S)
+        routes.extend(cut_route(route, problem, time_s, endurance_s, nearest))
+    consider(f"routed for {m * per_copter} copters", routes, None)
+    assert best is not None, "the split of today's routes always fits"
+    # The best so far with each sortie toured afresh (LKH, as the routing's shares are),
+    # where that flies shorter: a piece of a longer route is rarely the best tour of its own.
+    kept = best
+    share = _share_cost(problem, pps)
+    toured = []
+    for vehicle in kept.plan.vehicles:
+        route = stops_of(vehicle.legs, CALM_HOVER_S)
+        own = [stop.sensor for stop in route if stop.sensor is not None]
+        fresh = share(own)[1] if len(own) == len(set(own)) else route
+        fresh_s = time_s(legs_for(fresh, fleet))
+        if fresh_s < time_s(legs_for(route, fleet)) and fresh_s <= endurance_s:
+            route = fresh
+        toured.append(route)
+    consider(f"{kept.method}, re-toured", toured, None)
+    # The best so far with visits moved off the copter that lands last (sorties.relocate).
+    kept = best
+    owners = [s.vehicle for s in kept.sorties]
+    routes = [stops_of(v.legs, CALM_HOVER_S) for v in kept.plan.vehicles]
+    moves = RELOCATE_MOVES_PER_SORTIE * len(routes)
+    moved = relocate(problem, routes, owners, time_s, endurance_s, swap_s, moves)
+    if moved != routes:
+        consider(f"{kept.method}, visits moved", moved, owners)
+    return replace(best, tried=tuple(tried))
+
+
+def campaign_end_bound_s(problem: Problem, work_s: float, endurance_s: float) -> float:
+    """A lower bound on any campaign's end from ``work_s``, a lower bound on one copter's
+    time to fly the whole field alone (flying every sortie back to back is such a flight):
+    at least S = ceil(work / endurance) sorties in all, so at least S - m swaps, and the
+    copters' ends sum to at least the work and those swaps."""
+    m = problem.fleet.vehicles
+    swap_s = problem.fleet.battery_swap_s or 0.0
+    sorties = max(math.ceil(work_s / endurance_s), 1)
+    return (work_s + swap_s * max(sorties - m, 0)) / m

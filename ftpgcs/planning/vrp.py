@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from ftpgcs.planning.pps import PpsSolution
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.route import Stop
+from ftpgcs.planning.travel import segments_s, slowdown_matrix, windy
 from ftpgcs.planning.tspn import best_touching_points
 
 FloatArray = NDArray[np.float64]
@@ -93,12 +94,15 @@ class RoutingModel:
 
 
 def routing_model(problem: Problem, visit: Visits, share_of_radius: float = 0.5) -> RoutingModel:
-    """Travel between visit points i and j as max(|c_i c_j| - s (rho_i + rho_j), 0) / v_f."""
+    """Travel between visit points i and j as max(|c_i c_j| - s (rho_i + rho_j), 0) / v_f,
+    in a wind times the slowdown from c_i towards c_j (travel.slowdown_matrix)."""
     rho = np.concatenate([[0.0], visit.rho_m])
     xy = np.vstack([np.zeros(2), problem.xy_m])
     gaps = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
     saved = share_of_radius * (rho[:, None] + rho[None, :])
     travel = np.maximum(gaps - saved, 0.0) / problem.fleet.horizontal_speed_m_s
+    if windy(problem):  # asymmetric: each gap at its heading's slowdown (travel.py)
+        travel = travel * slowdown_matrix(problem, xy)
     np.fill_diagonal(travel, 0.0)
     return RoutingModel(travel, visit.service_s, visit.fixed_s)
 
@@ -202,7 +206,6 @@ def rebalance(
     is not tried again.
     Every accepted move lowers the longest mission or, on ties, how many are longest.
     """
-    vf = problem.fleet.horizontal_speed_m_s
     centres = problem.xy_m
     routes = [list(r) for r in routes]
     times = list(times_s)
@@ -210,7 +213,7 @@ def rebalance(
     budget = _MAX_MOVES_PER_SENSOR * problem.n if max_moves is None else max_moves
     for _ in range(budget):
         worst = int(np.argmax(times))
-        move = _best_move(worst, routes, times, centres, visit, vf, tried)
+        move = _best_move(problem, worst, routes, times, visit, tried)
         if move is None:
             break
         sensor, target = move
@@ -241,25 +244,33 @@ def _inserted(route: list[Stop], sensor: int, centre: FloatArray, visit: Visits)
 
 
 def _best_move(
+    problem: Problem,
     worst: int,
     routes: list[list[Stop]],
     times: list[float],
-    centres: FloatArray,
     visit: Visits,
-    vf: float,
     tried: set[tuple[int, int]],
 ) -> tuple[int, int] | None:
-    """(sensor, route) of the move off route ``worst`` that looks best on the drawn routes."""
+    """(sensor, route) of the move off route ``worst`` that looks best on the drawn routes
+    (in a wind, each gap at its heading's time: travel.segments_s)."""
     route = [s for s in routes[worst] if s.sensor is not None]
     if not route:
         return None
+    vf, centres = problem.fleet.horizontal_speed_m_s, problem.xy_m
     path = _path(route)
-    seg = np.hypot(*np.diff(path, axis=0).T)
-    skip = np.hypot(*(path[2:] - path[:-2]).T)
     sensors = np.array([s.sensor for s in route], dtype=np.int64)
     visit_s = visit.service_s[sensors]
-    shorter = times[worst] - (seg[:-1] + seg[1:] - skip) / vf - visit_s  # (v,)
-    added = _insertions_s(routes, worst, centres[sensors], visit.rho_m[sensors], vf, visit.fixed_s)
+    if windy(problem):
+        seg_s = segments_s(problem, path[:-1], path[1:])
+        skip_s = segments_s(problem, path[:-2], path[2:])
+        shorter = times[worst] - (seg_s[:-1] + seg_s[1:] - skip_s) - visit_s
+    else:
+        seg = np.hypot(*np.diff(path, axis=0).T)
+        skip = np.hypot(*(path[2:] - path[:-2]).T)
+        shorter = times[worst] - (seg[:-1] + seg[1:] - skip) / vf - visit_s  # (v,)
+    added = _insertions_s(
+        problem, routes, worst, centres[sensors], visit.rho_m[sensors], visit.fixed_s
+    )
     longest = np.maximum(shorter[:, None], np.asarray(times)[None, :] + added + visit_s[:, None])
     for sensor, target in tried:
         longest[sensors == sensor, target] = np.inf
@@ -280,17 +291,18 @@ is quadratic in the field."""
 
 
 def _insertions_s(
+    problem: Problem,
     routes: list[list[Stop]],
     worst: int,
     centres: FloatArray,
     rho_m: FloatArray,
-    vf: float,
     fixed_s: float,
 ) -> FloatArray:
     """(v, m): travel route k gains by also passing within rho_m[i] of centres[i], at its
     cheapest gap near the visit; an empty route flies out and back (and takes off); inf for
     ``worst``."""
     v = len(centres)
+    vf, wind = problem.fleet.horizontal_speed_m_s, windy(problem)
     out = np.full((v, len(routes)), np.inf)
     starts, ends, owners = [], [], []
     for k, route in enumerate(routes):
@@ -298,7 +310,14 @@ def _insertions_s(
             continue
         if not route:
             reach = np.maximum(np.hypot(*centres.T) - rho_m, 0.0)
-            out[:, k] = fixed_s + 2.0 * reach / vf
+            if wind:  # out and back along the same line, at each way's time
+                far = centres * (reach / np.maximum(np.hypot(*centres.T), 1e-9))[:, None]
+                base = np.zeros_like(far)
+                out[:, k] = (
+                    fixed_s + segments_s(problem, base, far) + segments_s(problem, far, base)
+                )
+            else:
+                out[:, k] = fixed_s + 2.0 * reach / vf
             continue
         path = _path(route)
         a, b = path[:-1], path[1:]
@@ -316,7 +335,11 @@ def _insertions_s(
     per = len(owners) * _NEAREST_GAPS
     c = np.repeat(centres, per, axis=0)
     touch = best_touching_points(a, b, c, np.repeat(rho_m, per))
-    gain = (_norm(touch - a) + _norm(b - touch) - _norm(b - a)) / vf
+    if wind:
+        gain = segments_s(problem, a, touch) + segments_s(problem, touch, b)
+        gain = gain - segments_s(problem, a, b)
+    else:
+        gain = (_norm(touch - a) + _norm(b - touch) - _norm(b - a)) / vf
     out[:, owners] = gain.reshape(v, len(owners), _NEAREST_GAPS).min(axis=2)
     return out
 

@@ -110,10 +110,48 @@ class Wind:
     def describe(self) -> str:
         """The wind in words, for messages: 'a 14 m/s wind from 270 deg (gusts 18 m/s)'."""
         gust = "" if self.gust_m_s is None else f" (gusts {self.gust_m_s:g} m/s)"
-        return f"a {self.speed_m_s:g} m/s wind from {self.from_deg:g} deg{gust}"
+        speed = f"{self.speed_m_s:g}"
+        # Said aloud, 8..., 11 and 18 begin with a vowel: "an 8 m/s wind", "an 11 m/s wind".
+        article = "an" if speed.startswith("8") or speed.split(".")[0] in ("11", "18") else "a"
+        return f"{article} {speed} m/s wind from {self.from_deg:g} deg{gust}"
 
 
 STILL_AIR = Wind()
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """What of the firmware's flight model the planners need in a wind (its
+    ``AutopilotParams``' values of the same names, planning/flight_time.py): the airspeed
+    cap and its sideslip gain, and the still-air cruise v_e = v (cruise_factor -
+    cruise_drag_s_m v). The default knows no cap: a wind then changes no planner's time."""
+
+    max_airspeed_m_s: float | None = None
+    sideslip_exponent: float = 0.0
+    cruise_factor: float = 1.0
+    cruise_drag_s_m: float = 0.0
+
+    def cruise_m_s(self, commanded_m_s: float) -> float:
+        """The still-air cruise v_e at a commanded speed (as flight_time.leg_times_s has it)."""
+        return commanded_m_s * (self.cruise_factor - self.cruise_drag_s_m * commanded_m_s)
+
+    def slowdown(self, unit: Vector, commanded_m_s: float, wind: Wind) -> float:
+        """How much longer a leg of heading ``unit`` cruises in ``wind`` than in still air:
+        v_e / min(v_e, g), g the wind-triangle ground speed (at the mean wind, with the
+        sideslip gain), exactly as flight_time.py cruises such a leg. 1.0 in still air or
+        without a cap; inf where no g > 0 exists (the leg cannot be flown)."""
+        if self.max_airspeed_m_s is None or wind.calm:
+            return 1.0
+        v_e = self.cruise_m_s(commanded_m_s)
+        g = ground_speed_sideslip_m_s(
+            unit, commanded_m_s, wind.towards_m_s, self.max_airspeed_m_s, self.sideslip_exponent
+        )
+        if g is None or g <= 0.0:
+            return math.inf
+        return v_e / min(v_e, g)
+
+
+NO_AIRFRAME = Airframe()
 
 
 def ground_speed_m_s(

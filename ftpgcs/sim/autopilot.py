@@ -93,7 +93,23 @@ class Autopilot:
     # -- missions ---------------------------------------------------------------------------
 
     def mission_uploaded(self, items: Sequence[Item]) -> None:
-        self.copter.set_mission(items)
+        """A whole upload received: on the ground item 0 becomes current; in a mission flown
+        the index carries over, as on the real firmware (not a restart from the start).
+
+        ArduCopter writes each item as it comes and keeps AP_Mission's nav index; ModeAuto's
+        mission-change check then restarts the command at that index, now the new mission's
+        ("Auto mission changed, restarted command"). PX4 swaps the mission in at the end
+        (mavlink_mission.cpp) and flies the item the upload marked current, or else its old
+        index clamped to the new count (MissionBase::updateMavlinkMission)."""
+        copter = self.copter
+        if copter.behaviour is Behaviour.MISSION and items:
+            seq = copter.current_seq
+            if self.firmware is Flavour.PX4:
+                marked = [item.seq for item in items if item.current]
+                seq = marked[-1] if marked else min(seq, len(items) - 1)
+            copter.replace_mission(items, seq)
+        else:
+            copter.set_mission(items)
         self.mission_count = len(items)
         self.reached = []
 

@@ -67,11 +67,15 @@ class MessageFilter:
         self._chosen: deque[int] = deque(maxlen=16)
         self.takeoff_alt_m = math.nan
         """The altitude of the last NAV_TAKEOFF command heard (NaN: none)."""
+        self.intervals_us: dict[int, float] = {}
+        """SET_MESSAGE_INTERVAL as asked, by message id: microseconds (-1: stop, 0: the
+        default rate); the vehicle sends what it streams only when asked (its WIND)."""
 
     def reset(self) -> None:
         """A (re)boot: nothing chosen, no home item to hide."""
         self._chosen.clear()
         self._suppress_home_reached = 0
+        self.intervals_us = {}  # an autopilot forgets the rates asked for when it reboots
 
     def hide_home_reached(self) -> None:
         """MAVSDK is about to report the home item reached (ArduCopter skips it): drop that."""
@@ -139,7 +143,14 @@ class MessageFilter:
             if int(fields.get("command", -1)) == CMD_SET_MESSAGE_INTERVAL:
                 # MAVSDK's server, handed these, stopped answering the mission protocol
                 # (and the other copters in the process their HEARTBEATs). Our rates are
-                # fixed; a ground station may not count on the request anyway.
+                # fixed but for the wind estimate's, which is kept here for the vehicle; a
+                # ground station may not count on the request anyway.
+                # (COMMAND_LONG and COMMAND_INT both: param1 the id, param2 the interval.)
+                interval = float(fields.get("param2", math.nan))
+                if math.isfinite(interval):
+                    # Replaced whole, not changed in place: the vehicle's thread reads it.
+                    message_id = int(float(fields.get("param1", -1)))
+                    self.intervals_us = {**self.intervals_us, message_id: interval}
                 return False
             if int(fields.get("command", -1)) == CMD_NAV_TAKEOFF:
                 key = "param7" if name == b"COMMAND_LONG" else "z"

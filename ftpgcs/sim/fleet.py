@@ -18,8 +18,9 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
-from ftpgcs.errors import FtpgcsError, InputError
+from ftpgcs.errors import FtpgcsError, InputError, ScenarioError
 from ftpgcs.link.signing import SigningKey, signing_key_option
+from ftpgcs.planning.wind import Wind
 from ftpgcs.sim.kinematics import Flavour, FlightParams
 from ftpgcs.sim.mavsdk_link import mavsdk_url
 from ftpgcs.sim.vehicle import SimVehicle
@@ -89,6 +90,7 @@ class SimFleet:
         ready_after_s: float = 0.0,
         params: FlightParams | None = None,
         signing_key: SigningKey | None = None,
+        wind: Wind | None = None,
     ) -> None:
         links = fleet_urls(vehicles, urls, free_ports)
         self.vehicles = [
@@ -106,6 +108,7 @@ class SimFleet:
                 ready_after_s=ready_after_s,
                 params=params,
                 signing_key=signing_key,
+                wind=wind,
             )
             for k, url in enumerate(links, start=1)
         ]
@@ -159,6 +162,27 @@ def parse_home(text: str) -> tuple[float, float, float]:
     return lat, lon, alt
 
 
+def parse_wind(text: str) -> Wind:
+    """``SPEED,FROM_DEG``: m/s, and where it blows from (0 = north, 90 = east), as a
+    forecast and a scenario's ``[wind]`` give it.
+
+    >>> parse_wind("8,270")
+    Wind(speed_m_s=8.0, from_deg=270.0, gust_m_s=None)
+    """
+    parts = text.split(",")
+    try:
+        speed, from_deg = (float(p) for p in parts)
+    except ValueError:
+        raise InputError(
+            f"--wind {text!r}: expected SPEED,FROM_DEG (m/s, and where it blows from in "
+            "degrees, 0 = north), e.g. 8,270"
+        ) from None
+    try:
+        return Wind(speed, from_deg)
+    except ScenarioError as error:
+        raise InputError(f"--wind {text!r}: {error.problem}") from None
+
+
 def run_sim(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     """``ftpgcs sim``: start the fleet, print one line per vehicle, run until Ctrl-C/SIGTERM.
 
@@ -176,10 +200,14 @@ def run_sim(args: argparse.Namespace, stop: threading.Event | None = None) -> in
       --seed N              seed of the --loss draws (default 0)
       --telemetry-hz HZ     GLOBAL_POSITION_INT per simulated second (default 4)
       --signing-key FILE    require MAVLink 2 signing with this key; sign what is sent
+      --wind SPEED,FROM_DEG the copters fly in this wind (m/s, from degrees; default still
+                            air) and send their estimate of it (WIND / WIND_COV, as asked)
 
     ``stop``: an event that ends the run (for tests); otherwise SIGINT or SIGTERM does.
     """
     home = parse_home(args.home)
+    wind_text = getattr(args, "wind", None)
+    wind = None if wind_text is None else parse_wind(wind_text)
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         raise InputError(f"--speedup must be > 0, got {args.speedup}")
     if not 0.0 <= args.loss <= 1.0:
@@ -199,6 +227,7 @@ def run_sim(args: argparse.Namespace, stop: threading.Event | None = None) -> in
         mute_for_s=mute_for,
         telemetry_hz=getattr(args, "telemetry_hz", 4.0),
         signing_key=signing_key_option(getattr(args, "signing_key", None)),
+        wind=wind,
     )
     done = stop or threading.Event()
     previous: list[tuple[signal.Signals, Any]] = []
@@ -220,6 +249,8 @@ def run_sim(args: argparse.Namespace, stop: threading.Event | None = None) -> in
             if fleet.vehicles[0].signing_key is not None:
                 key = fleet.vehicles[0].signing_key
                 print(f"MAVLink 2 signing required (key {key.fingerprint})", flush=True)
+            if wind is not None:
+                print(f"flying in {wind.describe()}", flush=True)
             print(f"speed-up {args.speedup:g}; Ctrl-C to stop", flush=True)
             while not done.wait(0.5):
                 for v in fleet.vehicles:

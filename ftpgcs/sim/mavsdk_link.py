@@ -336,6 +336,7 @@ class MavsdkLink:
                 int(i.x),
                 int(i.y),
                 float(i.z),
+                int(i.current),
             )
             for i in raw
         ]

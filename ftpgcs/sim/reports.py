@@ -167,3 +167,57 @@ def telemetry_sample(copter: Copter, home_amsl_m: float, battery_used_s: float) 
         speed_m_s=math.hypot(c.velocity_m_s[0], c.velocity_m_s[1]),
         heading_deg=c.heading_deg,
     )
+
+
+WIND_MSG_ID = 168
+"""ArduPilot's WIND (ardupilotmega.xml)."""
+WIND_COV_MSG_ID = 231
+"""PX4's WIND_COV (common.xml)."""
+WIND_NOISE_M_S = 0.3
+"""The simulated estimator's error, one standard deviation per horizontal component."""
+
+
+def wind_message_id(firmware: Flavour) -> int:
+    """The wind estimate the firmware sends: ArduPilot's WIND, PX4's WIND_COV."""
+    return WIND_MSG_ID if firmware is Flavour.ARDUPILOT else WIND_COV_MSG_ID
+
+
+def wind_fields(
+    copter: Copter, firmware: Flavour, home_alt_m: float, noise_m_s: tuple[float, float]
+) -> tuple[str, dict[str, Any]]:
+    """The wind estimate, as the firmware words it: the copter's air (still air without one)
+    with ``noise_m_s`` (east, north) added, in the air only (on the ground no estimator runs:
+    ArduPilot sends 0 m/s from -180, PX4 NaN, and a ground station takes both as none).
+
+    WIND: ``direction`` where the air comes from, ArduPilot's atan2 of the reversed vector
+    (-180..180, 0 = from the north), ``speed`` its length. WIND_COV: ``wind_x`` north and
+    ``wind_y`` east, the velocity of the air (where it blows towards), NED.
+    """
+    air = copter.air
+    estimating = copter.airborne and copter.armed
+    east, north = air.wind_m_s if air is not None else (0.0, 0.0)
+    east, north = east + noise_m_s[0], north + noise_m_s[1]
+    if firmware is Flavour.ARDUPILOT:
+        if not estimating:
+            return "WIND", {"direction": -180.0, "speed": 0.0, "speed_z": 0.0}
+        direction = math.degrees(math.atan2(-east, -north))
+        return "WIND", {"direction": direction, "speed": math.hypot(east, north), "speed_z": 0.0}
+    # NaN is "unknown" in WIND_COV; MAVSDK's JSON refuses json.dumps' NaN and reads a null
+    # float as NaN, so unknown is sent as None.
+    if not estimating:
+        unknown = dict.fromkeys(
+            ("wind_x", "wind_y", "wind_z", "var_horiz", "var_vert", "wind_alt"), None
+        )
+        accuracy = {"horiz_accuracy": None, "vert_accuracy": None}
+        return "WIND_COV", {"time_usec": round(copter.time_s * 1e6), **unknown, **accuracy}
+    return "WIND_COV", {
+        "time_usec": round(copter.time_s * 1e6),
+        "wind_x": north,
+        "wind_y": east,
+        "wind_z": 0.0,
+        "var_horiz": WIND_NOISE_M_S,
+        "var_vert": None,
+        "wind_alt": home_alt_m + copter.position_m[2],
+        "horiz_accuracy": WIND_NOISE_M_S,
+        "vert_accuracy": None,
+    }

@@ -10,7 +10,8 @@ other's missions), and stops them all and removes the directories when its ``wit
   sysid I. By default vehicle K is instance K.
 - PX4 instance N: ``px4 -i N -d $PX4_SITL_ETC`` with ``PX4_SIM_MODEL=sihsim_quadx``,
   ``PX4_SIMULATOR=sihsim``, ``PX4_SIM_SPEED_FACTOR``, ``PX4_HOME_LAT/LON/ALT``, reached at
-  ``udpin:127.0.0.1:14540+N``, sysid N+1. By default vehicle K is instance K-1.
+  ``udpin:127.0.0.1:14540+N`` (14549 for every N > 9), sysid N+1. By default vehicle K is
+  instance K-1.
 
 ``params`` (name -> value) are set on every vehicle from its start. ArduCopter reads them as a
 second defaults file, ``--defaults $ARDUPILOT_DEFAULTS,extra.parm`` (written in each vehicle's
@@ -59,7 +60,8 @@ EXTRA_PARAMS_NAME = "extra.parm"
 """ArduCopter's second defaults file, in each vehicle's directory: ``params``, one a line."""
 
 _ARDUPILOT_BASE_PORT = 5760  # instance I serves MAVLink (SERIAL0) on TCP 5760 + 10 I
-_PX4_BASE_PORT = 14540  # instance N sends its onboard stream to UDP 14540 + N
+_PX4_BASE_PORT = 14540  # instance N sends its onboard stream to UDP 14540 + N ...
+_PX4_LAST_OWN_PORT = 9  # ... up to N = 9, and every later instance to 14549 too
 
 
 def _hint() -> str:
@@ -119,6 +121,13 @@ class SitlFleet:
         self.instances = list(range(first, first + vehicles))
         if first < 0 or self._port(self.instances[-1]) > 65535 or self._sysid(first) < 1:
             raise InputError(f"SITL first instance {first}: out of range for {vehicles} vehicles")
+        ports = [self._port(i) for i in self.instances]
+        if len(set(ports)) < len(ports):
+            raise InputError(
+                f"SITL first instance {first}: PX4 instances {_PX4_LAST_OWN_PORT} and above all "
+                f"send to UDP {_PX4_BASE_PORT + _PX4_LAST_OWN_PORT}, so at most one of "
+                f"{vehicles} vehicles may be there"
+            )
         if self.firmware is Firmware.ARDUPILOT:
             self._binary, self._defaults = self._ardupilot_env()
         else:
@@ -159,7 +168,9 @@ class SitlFleet:
     def _port(self, instance: int) -> int:
         if self.firmware is Firmware.ARDUPILOT:
             return _ARDUPILOT_BASE_PORT + 10 * instance
-        return _PX4_BASE_PORT + instance
+        # PX4's px4-rc.mavlink gives instances 0..9 a port each and sends every later one to
+        # 14549 as well, to stay clear of the ports above.
+        return _PX4_BASE_PORT + min(instance, _PX4_LAST_OWN_PORT)
 
     def _sysid(self, instance: int) -> int:
         return instance if self.firmware is Firmware.ARDUPILOT else instance + 1

@@ -16,8 +16,14 @@ sends one on arrival and one when the hold ends).
 What a vehicle sends, in simulated time: GLOBAL_POSITION_INT at ``telemetry_hz`` (4 Hz);
 once a second HEARTBEAT, SYS_STATUS, BATTERY_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE (and at
 once when the landed state changes), MISSION_CURRENT and HOME_POSITION; on events
-MISSION_ITEM_REACHED with MISSION_CURRENT, COMMAND_ACK and STATUSTEXT; and on the wall
-clock, as MAVSDK does by itself, AUTOPILOT_VERSION (about 1 Hz) and an occasional PING.
+MISSION_ITEM_REACHED with MISSION_CURRENT, COMMAND_ACK and STATUSTEXT; its wind estimate
+(ArduPilot's WIND, PX4's WIND_COV) only at the rate a ground station asked for with
+SET_MESSAGE_INTERVAL; and on the wall clock, as MAVSDK does by itself, AUTOPILOT_VERSION
+(about 1 Hz) and an occasional PING.
+
+Wind (``wind``): the copter flies in it (kinematics/air.py, with the firmware's
+``max_airspeed_m_s`` from ftpgcs.autopilots), and its estimate is that wind with a seeded
+noise; past its limit it warns once that it cannot hold position.
 
 Signing (``signing_key``): MAVSDK has none, so a signing vehicle's UDP port is ours
 (sim/signing_gate.py): unsigned and wrongly signed messages are ignored and counted
@@ -41,11 +47,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import InputError
 from ftpgcs.link.signing import SigningKey
+from ftpgcs.planning.wind import Wind
 from ftpgcs.sim.autopilot import Autopilot, own_commands
 from ftpgcs.sim.filters import MessageFilter
 from ftpgcs.sim.kinematics import (
+    Air,
     Behaviour,
     Event,
     EventKind,
@@ -64,11 +73,14 @@ from ftpgcs.sim.mavsdk_link import (
     quiet_mavsdk,
 )
 from ftpgcs.sim.reports import (
+    WIND_NOISE_M_S,
     heartbeat_fields,
     home_position_fields,
     mission_current_fields,
     position_fields,
     telemetry_sample,
+    wind_fields,
+    wind_message_id,
 )
 from ftpgcs.sim.signing_gate import SigningState
 
@@ -128,6 +140,7 @@ class SimVehicle:
         params: FlightParams | None = None,
         quiet: bool = True,
         signing_key: SigningKey | None = None,
+        wind: Wind | None = None,
     ) -> None:
         if not 1 <= sysid <= 255:
             raise InputError(f"simulated vehicle: sysid must be in 1..255, got {sysid}")
@@ -159,6 +172,10 @@ class SimVehicle:
         self.ready_after_s = ready_after_s
         self.params = params or FlightParams.for_flavour(self.firmware)
         self.quiet = quiet
+        self.wind = wind
+        """The wind it flies in (None: still air); its WIND / WIND_COV estimate it, with a
+        seeded noise (``WIND_NOISE_M_S``)."""
+        self._wind_rng = random.Random(f"sim-wind:{sysid}:{seed}")
         self._signing = SigningState(signing_key)
         self._own_commands = own_commands(self.firmware)
         self._filter = MessageFilter(
@@ -206,9 +223,23 @@ class SimVehicle:
         lat, lon, alt = home
         self.home = (lat, lon, alt)
         self._autopilot = Autopilot(self.firmware, self.params, self.home)
+        self._autopilot.copter.set_air(self._air())
         self._filter.reset()
+        self._mavsdk_seq = 0
+        """MAVSDK's mission server's own current item (0 after an upload, the ground
+        station's choice, +1 per completion); the copter's may differ after an upload in
+        flight, which keeps the copter's index but not MAVSDK's."""
         self._action_state = None
         self.boots += 1
+
+    def _air(self) -> Air | None:
+        """The wind as the copter flies it, with its firmware's airspeed limit."""
+        if self.wind is None or self.wind.calm:
+            return None
+        limits = autopilot(self.firmware).defaults
+        cap = limits.max_airspeed_m_s
+        assert cap is not None  # each firmware has one (autopilots/)
+        return Air(self.wind.towards_m_s, cap, limits.sideslip_exponent)
 
     def _open_link(self) -> MavsdkLink:
         config = LinkConfig(
@@ -337,13 +368,13 @@ class SimVehicle:
 
     def _loop(self) -> None:
         pos_period = 1.0 / self.telemetry_hz
-        next_pos = next_slow = 0.0
+        next_pos = next_slow = next_wind = 0.0
         max_sleep_wall = min(0.02, 0.25 / self.speedup)
         last_landed = self._autopilot.copter.landed_state
         while not self._stop.is_set():
             if self._reboot_delay_s is not None:
                 self._do_reboot()
-                next_pos = next_slow = 0.0
+                next_pos = next_slow = next_wind = 0.0
                 last_landed = self._autopilot.copter.landed_state
                 continue
             if self._armed_at_s is None and self._autopilot.copter.armed:
@@ -367,8 +398,13 @@ class SimVehicle:
             with self._lock:
                 copter = self._autopilot.copter
                 now = self._sim_now() - self._boot_sim_s
-                while min(next_pos, next_slow) <= now:
-                    due = min(next_pos, next_slow)
+                wind_period = self._wind_period_s()
+                if wind_period is None:
+                    next_wind = math.inf
+                elif next_wind == math.inf:
+                    next_wind = now  # just asked for: the first at once
+                while min(next_pos, next_slow, next_wind) <= now:
+                    due = min(next_pos, next_slow, next_wind)
                     self._advance_to(due, actions)
                     if copter.landed_state is not last_landed:
                         last_landed = copter.landed_state
@@ -379,11 +415,14 @@ class SimVehicle:
                     if next_slow <= due:
                         actions.extend(self._slow_actions())
                         next_slow = max(next_slow + SLOW_PERIOD_S, now - SLOW_PERIOD_S)
+                    if next_wind <= due and wind_period is not None:
+                        actions.append(self._wind_action())
+                        next_wind = max(next_wind + wind_period, now - wind_period)
                 self._advance_to(now, actions)
                 if copter.landed_state is not last_landed:
                     last_landed = copter.landed_state
                     actions.append(self._extended_sys_state_action())
-                wake = min(next_pos, next_slow)
+                wake = min(next_pos, next_slow, next_wind)
                 self._changed.notify_all()
             for action in actions:
                 action()
@@ -430,13 +469,24 @@ class SimVehicle:
     def _on_event(self, event: Event, actions: list[Callable[[], None]]) -> None:
         """Turn a flight event into what the autopilot sends (called with the lock held)."""
         kind = event.kind
-        if kind is EventKind.SKIPPED:
-            self._filter.hide_home_reached()
-            actions.append(self._complete_item)
-        elif kind is EventKind.REACHED:
+        if kind in (EventKind.SKIPPED, EventKind.REACHED):
             assert event.seq is not None
-            self._autopilot.reached.append(event.seq)
-            actions.append(self._complete_item)
+            if kind is EventKind.REACHED:
+                self._autopilot.reached.append(event.seq)
+            if event.seq == self._mavsdk_seq:
+                if kind is EventKind.SKIPPED:
+                    self._filter.hide_home_reached()
+                self._mavsdk_seq += 1
+                actions.append(self._complete_item)
+            else:
+                # MAVSDK counts from another item (the copter kept its index through an
+                # upload): its report would name the wrong seq, so the vehicle says it.
+                done: int = event.seq
+                ap = self._autopilot
+                current = mission_current_fields(ap.copter, self.firmware, ap.mode, True)
+                if kind is EventKind.REACHED:
+                    actions.append(lambda: self._send("MISSION_ITEM_REACHED", {"seq": done}))
+                actions.append(lambda: self._send("MISSION_CURRENT", current))
         elif kind is EventKind.ARRIVED:
             seq = event.seq
             actions.append(lambda: self._send("MISSION_ITEM_REACHED", {"seq": seq}))
@@ -448,6 +498,10 @@ class SimVehicle:
             actions.append(lambda: self._status_text("Landed"))
         elif kind is EventKind.DISARMED:
             actions.append(self._disarmed_action)
+        elif kind is EventKind.DRIFTING:
+            speed = 0.0 if self.wind is None else self.wind.speed_m_s
+            text = f"Wind {speed:.1f} m/s too strong: cannot hold position"
+            actions.append(lambda: self._status_text(text, severity=4))
 
     def _complete_item(self) -> None:
         link = self._link
@@ -467,12 +521,29 @@ class SimVehicle:
         if link is not None and not self._muted:
             link.send(name, fields, target)
 
-    def _status_text(self, text: str) -> None:
-        self._send("STATUSTEXT", {"severity": 6, "text": text[:50], "id": 0, "chunk_seq": 0})
+    def _status_text(self, text: str, severity: int = 6) -> None:
+        """STATUSTEXT: 6 is INFO, 4 WARNING."""
+        self._send("STATUSTEXT", {"severity": severity, "text": text[:50], "id": 0, "chunk_seq": 0})
 
     def _position_action(self) -> Callable[[], None]:
         fields = position_fields(self._autopilot.copter, self.home[2])
         return lambda: self._send("GLOBAL_POSITION_INT", fields)
+
+    def _wind_period_s(self) -> float | None:
+        """Seconds between wind estimates: only as a ground station asked
+        (SET_MESSAGE_INTERVAL; 0 is the default rate, 1 Hz here), None while not asked."""
+        interval_us = self._filter.intervals_us.get(wind_message_id(self.firmware))
+        if interval_us is None or interval_us < 0:
+            return None
+        return 1.0 if interval_us == 0 else max(interval_us / 1e6, 0.01)
+
+    def _wind_action(self) -> Callable[[], None]:
+        noise = (
+            self._wind_rng.gauss(0.0, WIND_NOISE_M_S),
+            self._wind_rng.gauss(0.0, WIND_NOISE_M_S),
+        )
+        name, fields = wind_fields(self._autopilot.copter, self.firmware, self.home[2], noise)
+        return lambda: self._send(name, fields)
 
     def _extended_sys_state_action(self) -> Callable[[], None]:
         landed = int(self._autopilot.copter.landed_state)
@@ -511,16 +582,19 @@ class SimVehicle:
 
     def _on_mission(self, items: list[Item]) -> None:
         with self._lock:
+            self._mavsdk_seq = 0  # MAVSDK's server starts a new mission at its item 0
             self._autopilot.mission_uploaded(items)
 
     def _on_current_item(self, seq: int) -> None:
         with self._lock:
             if not self._filter.take_chosen(seq):
                 return  # MAVSDK's own bookkeeping, not a ground station's choice
+            self._mavsdk_seq = seq
             self._autopilot.choose_current(seq)
 
     def _on_clear_all(self) -> None:
         with self._lock:
+            self._mavsdk_seq = 0
             self._autopilot.mission_cleared()
 
     def _on_arm_disarm(self, arm: bool, force: bool) -> None:

@@ -179,12 +179,14 @@ class ReplanEvent:
     """(sensor id, why) for the sensors that stay uncollected."""
     failed: tuple[str, ...] = ()
     """Vehicles whose new mission could not be put on board, and why."""
+    cause: str | None = None
+    """Why it re-planned when no copter was lost (the measured wind); None: ``lost``."""
 
     def lines(self) -> list[str]:
         head = ", ".join(
             f"vehicle {v} ({why})" for v, why in zip(self.lost, self.reasons, strict=True)
         )
-        out = [f"re-plan: {head} out of the mission"]
+        out = [f"re-plan: {self.cause or f'{head} out of the mission'}"]
         for vehicle, ids in self.moved:
             if ids:
                 out.append(f"  vehicle {vehicle} takes over {', '.join(ids)}")
@@ -229,6 +231,7 @@ class ReplanEvent:
             unreachable=tuple((str(i), str(why)) for i, why in doc["unreachable"]),
             failed=tuple(str(f) for f in doc["failed"]),
             seconds=float(doc["seconds"]),
+            cause=None if doc.get("cause") is None else str(doc["cause"]),
         )
 
 

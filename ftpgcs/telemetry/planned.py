@@ -202,7 +202,16 @@ class DataTally:
             return
         idx = np.asarray(near, dtype=np.int64)
         self.collected[idx] += leg_data(
-            start, end, dt, self._xy[idx], self._problem.radio, self._r, self._h0, self._h
+            start,
+            end,
+            dt,
+            self._xy[idx],
+            self._problem.radio,
+            self._r,
+            self._h0,
+            self._h,
+            # Over terrain each sensor's cylinder stands on its own ground.
+            None if self._problem.ground_m is None else self._problem.ground_m[idx],
         )
 
 

@@ -17,14 +17,25 @@ keeps the rest of its own route unless moving part of it is better, within the s
 limits (limits.replan_within_limits: fence, distance, altitude, and what is left of
 ``max_flight_time_s`` as the firmware flies it). The new missions (mission.replan_missions:
 no take-off, straight to the cruise altitude where the copter is) are uploaded to the flying
-copters, verified by download, and each is set to its first item (MISSION_SET_CURRENT): both
-ArduPilot and PX4 take an upload in AUTO and fly on. A copter whose upload fails holds an
+copters, verified by download, and each is set to its first item (MISSION_SET_CURRENT, until
+MISSION_CURRENT shows it) once, as soon as its first upload attempt has gone out: ArduPilot
+and PX4 take an upload in AUTO and fly on from the item index they had, so the attempts
+after it (a retry) leave the copter flying its new mission. A copter whose upload fails holds an
 unknown mission: it is told to return to the base, declared out, and the rest re-planned.
 
 A vehicle heard again after it was declared out for silence is told to return to the base
 (it is not given its old mission back: others have its sensors now); one out for a landing
 or return of its own is left to it. Everything is said on screen and kept in ``replans``
 (ReplanEvent), which the summary, ``summary.json`` and the flight report carry.
+
+In a wind the plan did not expect: the wind watch (wind_watch.py) predicts each copter's
+landing in the wind it measures and hands over (``wind_breach``) one that would break
+``max_flight_time_s``. At its next tick every sensor still to collect is re-planned onto the
+copters flying, for that measured wind (the scenario's problem ``with_wind``: the planner's
+times, the limits' endurance check and the new missions' expected times all fly it), each
+copter from where it is; what fits in no copter's endurance in that wind is named as
+uncollected. Once per wind: a later breach re-plans again only for a wind that departs from
+the one re-planned for by more than the watch's tolerance.
 
 It is a subscriber of the monitor (``attach``): it acts on each ``Tick``, publishes what it
 says (``Notice``) and each ``ReplanEvent``, and asks of the fleet only ``FleetHandle``.
@@ -35,21 +46,29 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import FtpgcsError
+from ftpgcs.items import MavCmd
 from ftpgcs.limits import replan_within_limits
-from ftpgcs.link.commands import send_command
+from ftpgcs.link.commands import send_command, set_current_item
 from ftpgcs.link.fleet import FleetLinks, VehicleTarget, upload_fleet
-from ftpgcs.link.transport import AUTOPILOT_COMPID, encoder, mavlink
+from ftpgcs.link.transport import mavlink
+from ftpgcs.mission import Mission
 from ftpgcs.planning.evaluate import collected_mask
 from ftpgcs.planning.plan import Leg, sensor_order
 from ftpgcs.planning.replan import Flying
+from ftpgcs.planning.wind import Wind
 from ftpgcs.telemetry.events import Event, Notice, Publisher, ReplanEvent, Tick, Xy
 from ftpgcs.telemetry.planned import PlannedFleet, PlannedVehicle, data_kept, fleet_collected
 from ftpgcs.telemetry.state import LOST_AFTER_S, Position, VehicleSnapshot
+from ftpgcs.telemetry.wind_watch import (
+    DEFAULT_WIND_TOLERANCE_M_S,
+    Prediction,
+    as_wind,
+)
 
 
 class FleetHandle(Protocol):
@@ -92,6 +111,9 @@ class InFlightReplanner:
     replans: list[ReplanEvent] = field(default_factory=list)
     fleet: FleetHandle | None = None
     """The watcher it re-plans for, once ``attach``ed."""
+    wind_tolerance_m_s: float = DEFAULT_WIND_TOLERANCE_M_S
+    """A wind re-planned for is re-planned again only once the wind departs from it by
+    more than this (the wind watch's ``--wind-tolerance``)."""
     publish: Callable[[Event], None] | None = None
 
     def __post_init__(self) -> None:
@@ -100,6 +122,14 @@ class InFlightReplanner:
         }
         # Vehicles declared out for their silence, and when they were last heard then.
         self._last_heard_when_out: dict[int, float] = {}
+        self._wind_breach: Prediction | None = None
+        self._replanned_wind: Wind | None = None
+
+    def wind_breach(self, prediction: Prediction) -> None:
+        """The wind watch: in the wind it measures, this copter would break its endurance.
+        Re-planned at the next tick (the watch calls on the monitor's thread, mid-round)."""
+        if prediction.vehicle not in self.out and self._wind_breach is None:
+            self._wind_breach = prediction
 
     def attach(self, fleet: FleetHandle, publisher: Publisher) -> None:
         """Re-plan for ``fleet`` at each of its ``Tick``s; say things through ``publisher``."""
@@ -178,6 +208,39 @@ class InFlightReplanner:
                 )
                 new[vehicle] = "its new mission could not be put on board"
             snaps = {s.vehicle: s for s in monitor.snapshots()}
+        breach, self._wind_breach = self._wind_breach, None
+        if breach is not None and breach.vehicle not in self.out:
+            self._replan_for_wind(monitor, snaps, breach)
+
+    def _replan_for_wind(
+        self, monitor: FleetHandle, snaps: dict[int, VehicleSnapshot], breach: Prediction
+    ) -> None:
+        wind = as_wind(breach.wind)
+        done = self._replanned_wind
+        if done is not None:
+            (de, dn), (we, wn) = done.towards_m_s, wind.towards_m_s
+            if math.hypot(de - we, dn - wn) <= self.wind_tolerance_m_s:
+                return  # re-planned for this wind already
+        self._replanned_wind = wind
+        if breach.landing_s is None:
+            why = f"could not finish its mission ({breach.refusal})"
+        else:
+            why = (
+                f"would land at T+{breach.landing_s:.0f} s, after its endurance of "
+                f"{breach.endurance_s:.0f} s"
+            )
+        cause = f"for the measured wind {breach.wind.text()}: vehicle {breach.vehicle} {why}"
+        try:
+            failed = self._replan(monitor, snaps, {}, wind=wind, cause=cause)
+        except FtpgcsError as error:
+            self.say(f"re-plan for the measured wind failed: {error}")
+            self.say("  the copters fly on with the missions they have")
+            return
+        for vehicle in failed:
+            self._send_home(
+                vehicle,
+                f"vehicle {vehicle} could not take its new mission: told to return to the base",
+            )
 
     def _declare_out(
         self, monitor: FleetHandle, snaps: dict[int, VehicleSnapshot], new: dict[int, str]
@@ -201,12 +264,23 @@ class InFlightReplanner:
     # -- re-planning ----------------------------------------------------------------------
 
     def _replan(
-        self, monitor: FleetHandle, snaps: dict[int, VehicleSnapshot], new: dict[int, str]
+        self,
+        monitor: FleetHandle,
+        snaps: dict[int, VehicleSnapshot],
+        new: dict[int, str],
+        *,
+        wind: Wind | None = None,
+        cause: str | None = None,
     ) -> dict[int, str]:
-        """Re-plan for the vehicles ``new``ly out; the copters whose upload failed, and why."""
+        """Re-plan for the vehicles ``new``ly out; the copters whose upload failed, and why.
+
+        ``wind``: re-plan for this measured wind instead (``cause`` says why): every sensor
+        still to collect is shared afresh among the copters flying, none kept to its route."""
         started = time.monotonic()
         scenario, firmware = self.plan.scenario, self.plan.firmware
-        problem = self.plan.problem
+        if wind is not None:
+            scenario = replace(scenario, problem=scenario.problem.with_wind(wind))
+        problem = scenario.problem
         ids = [s.id for s in problem.sensors]
         # Data on a copter out of the mission counts only once it is at the base.
         kept = fleet_collected(
@@ -226,6 +300,10 @@ class InFlightReplanner:
             and not snap.landed_and_disarmed
             and snap.position is not None
         ]
+        if wind is not None:
+            # In a wind the routes were not made for, the copter that breaks its endurance
+            # must be able to give sensors up: nothing is kept to its route.
+            flying = [replace(f, ahead=()) for f in flying]
         ahead = {i for f in flying for i in f.ahead}
         orphans = [i for i in range(problem.n) if not done[i] and i not in ahead]
         lost = tuple(new)
@@ -240,6 +318,7 @@ class InFlightReplanner:
                 lost_at,
                 time.monotonic() - started,
                 **outcome,
+                cause=cause,
             )
             self.replans.append(event)
             if self.publish is not None:
@@ -251,6 +330,12 @@ class InFlightReplanner:
             record(unreachable=tuple((ids[i], "no copter is left in the mission") for i in orphans))
             return {}
         flown = [snaps[f.vehicle].flown_s for f in flying]
+        # What each had on its route: in a wind re-plan all is shared afresh, but a copter
+        # given back its own sensor does not "take it over".
+        kept_by = {
+            f.vehicle: set(self._routes.get(f.vehicle, [])) if wind is not None else set()
+            for f in flying
+        }
         limited = replan_within_limits(scenario, firmware, flying, orphans, flown)
         result, missions = limited.result, limited.missions
         by_vehicle = {t.vehicle: t for t in self.targets}
@@ -259,6 +344,7 @@ class InFlightReplanner:
             list(missions.missions),
             firmware,
             links=self.links,
+            uploaded=self._start_on_new_mission,
         )
         failed: dict[int, str] = {}
         for row, (outcome, mission, expected_s) in enumerate(
@@ -267,9 +353,6 @@ class InFlightReplanner:
             if not outcome.ok:
                 failed[outcome.vehicle] = str(outcome.error)
                 continue
-            first = mission.flight_items[0].seq
-            link = self.links.link(by_vehicle[outcome.vehicle])
-            link.send(encoder.mission_set_current_encode(link.sysid, AUTOPILOT_COMPID, first))
             route = sensor_order(result.legs[row])
             # Times from the take-off, as the view compares them with the time flown.
             planned = PlannedVehicle.from_mission(
@@ -283,7 +366,13 @@ class InFlightReplanner:
             self._routes[outcome.vehicle] = route
         ok = [row for row, o in enumerate(outcomes) if o.ok]
         record(
-            moved=tuple((result.vehicles[k], tuple(ids[i] for i in result.taken[k])) for k in ok),
+            moved=tuple(
+                (
+                    result.vehicles[k],
+                    tuple(ids[i] for i in result.taken[k] if i not in kept_by[result.vehicles[k]]),
+                )
+                for k in ok
+            ),
             routes=tuple(
                 (result.vehicles[k], tuple(ids[i] for i in sensor_order(result.legs[k])))
                 for k in ok
@@ -298,6 +387,20 @@ class InFlightReplanner:
             failed=tuple(failed.values()),
         )
         return failed
+
+    def _start_on_new_mission(self, target: VehicleTarget, mission: Mission) -> None:
+        """Make the new mission's first item current, once: as soon as its first upload
+        has gone out, not after the retries that write it again.
+
+        A copter in AUTO flies on through an upload: ArduCopter keeps its item index (the
+        old mission's) and restarts whatever item the new mission has there; PX4 keeps it
+        too, clamped to the new count. Set after every attempt, or after the last of
+        several, the first item would send a copter that has been flying its new mission
+        since the first attempt back to the start of it: it would fly it twice."""
+        items = mission.flight_items
+        first = items[0].seq
+        nav = next((i.seq for i in items if i.command != MavCmd.DO_CHANGE_SPEED), first)
+        set_current_item(self.links.link(target), first, nav)
 
 
 def _xy(position: Position | None) -> Xy | None:

@@ -133,7 +133,8 @@ def _events(report: FlightReport) -> list[tuple[float, str, list[str]]]:
     for e in report.events:
         lost = ", ".join(f"vehicle {v} ({why})" for v, why in zip(e.lost, e.reasons, strict=True))
         took = "; ".join(f"vehicle {v} takes {len(ids)}" for v, ids in e.moved if ids)
-        what = f"re-plan: {lost} out" + (f"; {took}" if took else "")
+        head = e.cause or f"{lost} out"  # a re-plan for the wind loses no copter
+        what = f"re-plan: {head}" + (f"; {took}" if took else "")
         events.append((e.at_wall_s, what, _replan_details(e)))
     return sorted(events, key=lambda e: e[0])
 

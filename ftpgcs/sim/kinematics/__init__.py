@@ -3,9 +3,11 @@
 This is the independent check of the planner's time predictions, so it shares no code with
 ``ftpgcs.planning`` or ``ftpgcs.mission``: its own item type, its own WGS84 tangent plane, its
 own speed profiles, written from the autopilots' documented behaviour. Its modules import
-nothing of ftpgcs outside this package.
+nothing of ftpgcs outside this package but the wind triangle (``air`` flies the planner's
+``ftpgcs.planning.wind``: one model of a copter in wind, not two that could disagree).
 
 - ``params``: the firmware flavours and the parameters the flight uses;
+- ``air``: the wind it flies in (the ground speed along a leg, the drift past its limit);
 - ``items``, ``tangent``: the stored mission items, and the plane their positions are read in;
 - ``profile``, ``motion``: the speed profile along a straight segment, and the body that flies
   segments one after another (limits, braking, the landing steps);
@@ -43,6 +45,10 @@ Flight model, the same for both firmware flavours, with their defaults in ``Flig
   change. It completes at once.
 - NAV_RETURN_TO_LAUNCH: climb to the return altitude if lower, fly home, hover
   ``rtl_loiter_s``, land.
+- In a wind (``Copter.set_air``): each horizontal leg cruises at the smaller of its speed and
+  the ground speed the wind triangle allows along it; accelerations, climbs and descents are
+  as in still air, hovers are held. Past the copter's limit it drifts downwind at the excess
+  wherever it hovers, climbs or cannot fly its leg, and reports DRIFTING once.
 
 Altitudes: frames 3, 6 (and terrain frames 10, 11, on a flat field) are relative to home;
 frames 0 and 5 are absolute and have home's AMSL altitude taken off. Positions are east,
@@ -58,6 +64,7 @@ True
 (10.0, True)
 """
 
+from .air import Air
 from .copter import Copter, fly_mission
 from .items import Cmd, Item
 from .motion import Motion
@@ -67,6 +74,7 @@ from .states import Behaviour, Event, EventKind, LandedState
 from .tangent import Tangent, Vec
 
 __all__ = [
+    "Air",
     "Behaviour",
     "Cmd",
     "Copter",

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from .air import Air
 from .items import NAV_COMMANDS, Cmd, Item
 from .motion import Motion, Segment, SegmentKind, land_steps
 from .params import FlightParams
@@ -52,6 +53,7 @@ class Copter:
         self._touchdown_s: float | None = None
         self._disarm_at: float | None = None
         self._idle_since: float | None = None
+        self._said_drift = False
 
     # -- state ------------------------------------------------------------------------------
 
@@ -82,6 +84,16 @@ class Copter:
         """Height above home."""
         return self.position_m[2] - self.home_m[2]
 
+    @property
+    def air(self) -> Air | None:
+        """The wind it flies in (None: still air)."""
+        return self.motion.air
+
+    def set_air(self, air: Air | None) -> None:
+        """Fly from now on in this wind (None or a calm one: still air)."""
+        self.motion.air = air
+        self._said_drift = False
+
     # -- commands ---------------------------------------------------------------------------
 
     def set_mission(self, items: Sequence[Item]) -> None:
@@ -94,6 +106,21 @@ class Copter:
                 self._start_item()
             else:
                 self.hold()
+
+    def replace_mission(self, items: Sequence[Item], seq: int) -> None:
+        """A mission uploaded while this one is flown: ``seq`` of the new one is flown now.
+
+        ``seq`` outside the new mission (or 0, ArduPilot's home): the item being flown is
+        finished as it was, and the mission ends after it (ArduPilot's restart of its nav
+        command fails there; PX4 never asks for one, it clamps the index)."""
+        self.mission = tuple(items)
+        self.mission_finished = False
+        if self.behaviour is not Behaviour.MISSION or not self.mission:
+            self.set_mission(items)
+            return
+        if 0 < seq < len(self.mission) or (seq == 0 and not self.params.home_is_item_zero):
+            self.current_seq = seq
+            self._start_item()
 
     def set_current(self, seq: int) -> bool:
         """The ground station chose the current item (MISSION_SET_CURRENT)."""
@@ -300,6 +327,15 @@ class Copter:
         if seg is None or seg.kind is SegmentKind.WAIT:
             self.motion.stop()
             self._tick(dt)
+            self._drift(dt, events)
+            return
+        if seg.kind is SegmentKind.MOVE and self.motion.ground_speed_m_s(seg) is None:
+            # A leg it cannot fly against this wind: blown downwind, it tries again from
+            # wherever that takes it (the heading to the target changes as it drifts).
+            self.motion.stop()
+            self._tick(dt)
+            self._drift(dt, events)
+            self.motion.start(seg)
             return
         task = self._task
         pending = (
@@ -314,6 +350,8 @@ class Copter:
             return
         used, ended = self.motion.fly(seg, dt, mark)
         self._tick(used)
+        if math.hypot(seg.unit[0], seg.unit[1]) <= 1e-6:
+            self._drift(used, events, seg)  # straight up or down, it cannot hold its x, y
         if pending and task is not None and seg.length_m - seg.done_m <= mark + 1e-7:
             task.arrived_s = self.time_s
         if ended:
@@ -324,6 +362,24 @@ class Copter:
                 events.append(Event(EventKind.TOUCHDOWN, self.time_s))
             elif seg.marks_arrival and task is not None and task.arrived_s is None:
                 task.arrived_s = self.time_s
+
+    def _drift(self, dt: float, events: list[Event], seg: Segment | None = None) -> None:
+        """Past its limit, a copter not on a leg it can fly is blown downwind (``seg``, a
+        vertical one, moves with it); said once per wind."""
+        air = self.motion.air
+        drift = None if air is None else air.drift_m_s
+        if drift is None or dt <= 0 or not self.airborne:
+            return
+        dx, dy = drift[0] * dt, drift[1] * dt
+        x, y, z = self.motion.position_m
+        self.motion.position_m = (x + dx, y + dy, z)
+        if seg is not None:
+            for name in ("start", "target"):
+                px, py, pz = getattr(seg, name)
+                setattr(seg, name, (px + dx, py + dy, pz))
+        if not self._said_drift:
+            self._said_drift = True
+            events.append(Event(EventKind.DRIFTING, self.time_s - dt))  # as it began
 
     def _tick(self, dt: float) -> None:
         if self.armed and self.airborne:

@@ -42,3 +42,5 @@ class Item:
     x: int = 0
     y: int = 0
     z: float = 0.0
+    current: int = 0
+    """1 on the item the ground station marked current in its upload (PX4 starts there)."""

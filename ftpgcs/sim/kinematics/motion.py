@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
+from .air import Air
 from .params import FlightParams
 from .profile import EPS_D, profile_step
 from .tangent import Vec
@@ -43,6 +44,9 @@ class Segment:
     length_m: float = 0.0
     done_m: float = 0.0
     speed_m_s: float = 0.0
+    wind_cap: tuple[float, float | None] | None = None
+    """In a wind: (the commanded speed, the ground speed it makes along this leg), kept so
+    that the triangle is solved once per leg and speed, not at every step."""
 
 
 def sub(a: Vec, b: Vec) -> Vec:
@@ -91,11 +95,12 @@ class Motion:
     """The copter's body: where it is, how fast it goes, and the speed limits it flies at.
 
     ``speed_xy_m_s``, ``speed_up_m_s`` and ``speed_down_m_s`` start at the parameters'; a
-    DO_CHANGE_SPEED moves them.
+    DO_CHANGE_SPEED moves them. ``air``: the wind it flies in (None: still air).
     """
 
     def __init__(self, params: FlightParams, position_m: Vec) -> None:
         self.params = params
+        self.air: Air | None = None
         self.position_m: Vec = position_m
         self.velocity_m_s: Vec = (0.0, 0.0, 0.0)
         self.heading_deg = 0.0
@@ -127,7 +132,14 @@ class Motion:
         speeds: list[float] = []
         accels: list[float] = []
         if uh > 1e-12:
-            speeds.append(self.speed_xy_m_s / uh)
+            xy = self.speed_xy_m_s
+            if seg.max_speed_m_s is None:
+                # In a wind, the leg cruises at what the triangle allows (accelerations as
+                # in still air, as the planner's model has them).
+                ground = self.ground_speed_m_s(seg)
+                if ground is not None:
+                    xy = min(xy, ground)
+            speeds.append(xy / uh)
             accels.append(p.accel_xy_m_s2 / uh)
         if uz > 1e-12:
             speeds.append(up_speed / uz)
@@ -137,6 +149,21 @@ class Motion:
             accels.append(p.accel_down_m_s2 / -uz)
         speed = seg.max_speed_m_s if seg.max_speed_m_s is not None else min(speeds, default=1.0)
         return speed, min(accels, default=p.accel_xy_m_s2)
+
+    def ground_speed_m_s(self, seg: Segment) -> float | None:
+        """The horizontal ground speed the wind allows along a started segment, at the
+        commanded speed: the commanded speed in still air (or straight up or down), None
+        where the leg cannot be flown (a wind stronger than the copter)."""
+        ux, uy, _ = seg.unit
+        uh = math.hypot(ux, uy)
+        air = self.air
+        if air is None or air.calm or uh <= 1e-12:
+            return self.speed_xy_m_s
+        cached = seg.wind_cap
+        if cached is None or cached[0] != self.speed_xy_m_s:
+            ground = air.ground_speed_m_s((ux / uh, uy / uh), self.speed_xy_m_s)
+            cached = seg.wind_cap = (self.speed_xy_m_s, ground)
+        return cached[1]
 
     def start(self, seg: Segment) -> list[Segment]:
         """Set a MOVE, CLIMB, ZONE or BRAKE segment up from here.
@@ -149,6 +176,7 @@ class Motion:
         speed = norm(vel)
         seg.start = here
         seg.done_m = 0.0
+        seg.wind_cap = None
         if seg.kind is SegmentKind.BRAKE:
             if speed <= 1e-9:
                 self.velocity_m_s = (0.0, 0.0, 0.0)

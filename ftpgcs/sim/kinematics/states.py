@@ -38,6 +38,9 @@ class EventKind(StrEnum):
     TAKEOFF_COMPLETE = "takeoff_complete"
     """A take-off command (not a mission item) reached its altitude."""
     TOUCHDOWN = "touchdown"
+    DRIFTING = "drifting"
+    """The wind is stronger than the copter can fly against: it is blown off its hover or
+    its leg (said once per wind; an autopilot warns of it)."""
     LANDED = "landed"
     DISARMED = "disarmed"
 
