@@ -68,6 +68,7 @@ __all__ = [
     "Mission",
     "MissionItem",
     "SpeedType",
+    "TerrainClearance",
     "build_missions",
     "deg_e7",
     "float32",
@@ -224,12 +225,51 @@ def _numbered(items: Sequence[MissionItem], home: MissionItem | None) -> tuple[M
     # Items already in their place are kept as they are (a copy each was a tenth of a second
     # on a 100-copter fleet).
     out += [
-        item
-        if item.seq == first + k and item.current == 0
-        else replace(item, seq=first + k, current=0)
+        item if item.seq == first + k and item.current == 0 else _renumbered(item, first + k)
         for k, item in enumerate(items)
     ]
     return tuple(out)
+
+
+def _renumbered(item: MissionItem, seq: int) -> MissionItem:
+    """``replace(item, seq=seq, current=0)`` without its per-call cost, which was a second
+    on a 100-copter fleet over terrain (its missions have some 100,000 items)."""
+    return MissionItem(
+        seq,
+        item.frame,
+        item.command,
+        0,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x,
+        item.y,
+        item.z,
+        item.mission_type,
+    )
+
+
+@dataclass(frozen=True)
+class TerrainClearance:
+    """The missions' least height above the ground over a DEM (take-off and landing, which
+    must meet it, aside), where it is, and what they must keep."""
+
+    source: str
+    """The DEM's file, as the scenario names it."""
+    least_m: float
+    clearance_m: float
+    dem_error_m: float
+    vehicle: int  # 1-based
+    leg: int  # 1-based, in the mission's flight order
+    lat_deg: float
+    lon_deg: float
+
+    @property
+    def required_m(self) -> float:
+        """clearance_m plus dem_error_m: what every flown point keeps."""
+        return self.clearance_m + self.dem_error_m
 
 
 @dataclass(frozen=True)
@@ -249,6 +289,8 @@ class FleetMissions:
     wind_sweep: WindSweep | None = None
     """The longest expected mission in still air, in the plan's wind and from every direction
     at that speed (``with_wind_sweep``); None: not asked for, or still air."""
+    terrain: TerrainClearance | None = None
+    """Over a DEM (``scenario_missions``), the missions' least clearance; None: flat."""
 
     @property
     def mission_time_s(self) -> tuple[float, ...]:
@@ -417,7 +459,8 @@ def scenario_missions(scenario: Scenario, plan: FlightPlan, firmware: Firmware) 
         plan = drape_plan(plan, scenario.problem, terrain, scenario.limits.max_alt_m)
     built = build_missions(plan, scenario.problem, scenario.frame, firmware, params)
     if terrain is not None:
-        for low in leg_clearances(terrain, built.legs):
+        lows = leg_clearances(terrain, built.legs)
+        for low in lows:
             # Items keep 1e-7 degree and float32 metres: a centimetre is their rounding.
             if not low.clearance_m >= terrain.margin_m - 0.01:
                 lat, lon = scenario.frame.on_field(low.east_m, low.north_m)
@@ -428,7 +471,11 @@ def scenario_missions(scenario: Scenario, plan: FlightPlan, firmware: Firmware) 
                 )
         # Written files and uploads are validated against the ground they were made for.
         ground = Ground(terrain, scenario.frame)
-        built = replace(built, missions=tuple(replace(m, ground=ground) for m in built.missions))
+        built = replace(
+            built,
+            missions=tuple(replace(m, ground=ground) for m in built.missions),
+            terrain=_least_clearance(terrain, lows, scenario.frame),
+        )
     limits = scenario.limits
     fence = fence_from_limits(
         limits.fence_polygon, limits.max_distance_m, scenario.frame.lat_deg, scenario.frame.lon_deg
@@ -437,6 +484,27 @@ def scenario_missions(scenario: Scenario, plan: FlightPlan, firmware: Firmware) 
         return built
     # Every vehicle carries the whole fence: it is where the fleet may fly, not a share.
     return replace(built, missions=tuple(replace(m, fence=fence) for m in built.missions))
+
+
+def _least_clearance(
+    terrain: Terrain, lows: Sequence[Clearance], frame: LocalFrame
+) -> TerrainClearance | None:
+    """The lowest of the legs' clearances (all known: a leg over ground the DEM does not
+    cover has been refused); None without a leg to judge (only take-offs and landings)."""
+    if not lows:
+        return None
+    low = min(lows, key=lambda c: c.clearance_m)
+    lat, lon = frame.on_field(low.east_m, low.north_m)
+    return TerrainClearance(
+        terrain.source,
+        low.clearance_m,
+        terrain.clearance_m,
+        terrain.dem_error_m,
+        low.vehicle,
+        low.leg,
+        lat,
+        lon,
+    )
 
 
 def replan_missions(

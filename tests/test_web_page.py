@@ -32,7 +32,7 @@ from ftpgcs.telemetry.events import FleetSnapshot, ReplanEvent
 from ftpgcs.telemetry.monitor import Monitor
 from ftpgcs.telemetry.planned import PlannedFleet
 from ftpgcs.telemetry.session import watch
-from ftpgcs.web.bench import measure, synthetic_scene
+from ftpgcs.web.bench import CHROMIUM, CHROMIUM_ARGS, measure, synthetic_scene
 from ftpgcs.web.live import LiveMap
 from ftpgcs.web.server import MapServer
 from tests.test_telemetry import (
@@ -43,19 +43,6 @@ from tests.test_telemetry import (
     ardu_dir,  # noqa: F401  (a fixture)
     flight,
 )
-
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    # Without these chromium calls out to the network at start, which a closed one refuses.
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 
 
 def _missing() -> str | None:
@@ -79,7 +66,7 @@ def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 
     with sync_playwright() as p:
         # A fresh profile each run: launch() makes a temporary user-data-dir of its own.
-        chromium = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        chromium = p.chromium.launch(executable_path=str(CHROMIUM), args=list(CHROMIUM_ARGS))
         yield chromium
         chromium.close()
 

@@ -212,6 +212,14 @@ def run_plan(args: argparse.Namespace) -> int:
         "and landing): "
         f"{expected} s"
     )
+    if missions.terrain is not None:
+        low = missions.terrain
+        # The words of `ftpgcs check`'s line, so the two can be compared at a glance.
+        print(
+            f"terrain ({low.source}): least clearance {low.least_m:.1f} m over the ground, "
+            f"{low.required_m:g} m required (clearance_m {low.clearance_m:g} + dem_error_m "
+            f"{low.dem_error_m:g}), take-off and landing aside"
+        )
     if missions.wind_sweep is not None:
         print("\n".join(wind_lines(missions.wind_sweep, scenario.limits.max_flight_time_s)))
     print(f"wrote {len(written)} files to {out}/: " + " ".join(p.name for p in written))

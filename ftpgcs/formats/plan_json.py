@@ -153,6 +153,23 @@ def plan_to_json(
         }
         if missions.wind_sweep is not None:
             doc["wind"] = _wind_json(missions.wind_sweep)
+        if missions.terrain is not None:
+            low = missions.terrain
+            doc["terrain"] = {
+                "dem": low.source,
+                "least_clearance_m": round(low.least_m, 3),
+                "required_m": low.required_m,
+                "clearance_m": low.clearance_m,
+                "dem_error_m": low.dem_error_m,
+                "least_at": {
+                    "vehicle": low.vehicle,
+                    "leg": low.leg,
+                    "lat_deg": round(low.lat_deg, 7),
+                    "lon_deg": round(low.lon_deg, 7),
+                },
+                "note": "the missions' least height above the DEM's ground, take-off and "
+                "landing aside; required_m is clearance_m + dem_error_m",
+            }
     return doc
 
 

@@ -288,6 +288,13 @@ class _Drape:
         # dip too low (or fly too high) are split, the others (most) are kept as they are.
         drafted: list[tuple[int, Leg, list[Point]]] = []
         end: Point | None = None
+        crossed = [
+            leg
+            for leg in flat
+            if leg.kind not in (LegKind.HOVER, LegKind.TAKEOFF, LegKind.LAND)
+            and leg.horizontal_m > _SAME_M
+        ]
+        cuts = iter(self.transit_cuts(crossed))
         for self.leg, leg in enumerate(flat, start=1):
             start = leg.start if end is None else end
             if leg.kind is LegKind.HOVER:
@@ -299,7 +306,7 @@ class _Drape:
                 owner = self.disk_of(*leg.end[:2]) if leg.sensor is None else leg.sensor
                 points = [start, self.point(leg.end, owner)]
             else:
-                points = self.transit_points(leg, start)
+                points = [start, *(self.point(*cut) for cut in next(cuts))]
             drafted.append((self.leg, leg, points))
             end = points[-1]
         pieces = [
@@ -372,36 +379,31 @@ class _Drape:
             )
         return (east, north, alt)
 
-    def transit_points(self, leg: Leg, start: Point) -> list[Point]:
-        """A horizontal leg's points: its ends and where it enters and leaves each disk it
-        crosses, h above the ground (level across each disk)."""
-        a, b = leg.start, leg.end
-        cuts = sorted({0.0, 1.0, *self.disk_crossings(a, b)})[1:]
-        t = np.array(cuts)
-        east = a[0] + t * (b[0] - a[0])
-        north = a[1] + t * (b[1] - a[1])
-        d, i = self.problem.sensor_tree.query(np.column_stack([east, north]))
+    def transit_cuts(self, legs: Sequence[Leg]) -> list[list[tuple[Point, int | None]]]:
+        """Each horizontal leg's points after its start, in the flat model: where it enters
+        and leaves each disk it crosses, and its end, each with the sensor whose disk it is
+        in (None: outside every disk). All legs at once: a k-d query per leg cost most of
+        the drape on large fields."""
+        crossings = _disk_crossings(self.problem, self.r, legs)
+        spots: list[tuple[float, float]] = []
+        per_leg: list[list[tuple[float, float]]] = []
+        for leg, found in zip(legs, crossings, strict=True):
+            a, b = leg.start, leg.end
+            # The same arithmetic as one leg at a time, so the points are the same to the bit.
+            t = np.array(sorted({0.0, 1.0, *found})[1:])
+            east = a[0] + t * (b[0] - a[0])
+            north = a[1] + t * (b[1] - a[1])
+            here = list(zip(east.tolist(), north.tolist(), strict=True))
+            per_leg.append(here)
+            spots += here
+        d, i = self.problem.sensor_tree.query(np.array(spots).reshape(-1, 2))
         owners = [int(k) if dk <= self.r + 1e-6 else None for dk, k in zip(d, i, strict=True)]
-        return [start] + [
-            self.point((float(e), float(n), self.h), owner)
-            for e, n, owner in zip(east.tolist(), north.tolist(), owners, strict=True)
-        ]
-
-    def disk_crossings(self, a: Point, b: Point) -> list[float]:
-        """Fractions along a -> b where it enters or leaves a sensor's disk."""
-        length = math.hypot(b[0] - a[0], b[1] - a[1])
-        mid = ((a[0] + b[0]) / 2, (a[1] + b[1]) / 2)
-        near = self.problem.sensor_tree.query_ball_point(mid, self.r + length / 2 + 1e-6)
         out = []
-        dx, dy = (b[0] - a[0]) / length, (b[1] - a[1]) / length
-        for i in near:
-            cx, cy = self.problem.xy_m[i]
-            along = (cx - a[0]) * dx + (cy - a[1]) * dy
-            off2 = (cx - a[0]) ** 2 + (cy - a[1]) ** 2 - along**2
-            if off2 >= self.r**2:
-                continue
-            half = math.sqrt(self.r**2 - off2)
-            out += [t for t in ((along - half) / length, (along + half) / length) if 0 < t < 1]
+        taken = 0
+        for here in per_leg:
+            mine = owners[taken : taken + len(here)]
+            taken += len(here)
+            out.append([((e, n, self.h), owner) for (e, n), owner in zip(here, mine, strict=True)])
         return out
 
     def clear(self, p: Point, q: Point) -> list[Point]:
@@ -432,6 +434,41 @@ class _Drape:
             mid: Point = (east, north, float(ground[worst]) + lift)
             pieces += [(mid, b), (a, mid)]  # popped a -> mid first: out stays in order
         return out
+
+
+def _disk_crossings(problem: Problem, r_m: float, legs: Sequence[Leg]) -> list[list[float]]:
+    """Per leg, the fractions along it where it enters or leaves a sensor's disk (radius
+    ``r_m``). The sensors near each leg come from one k-d query for all legs: balls along
+    every leg, centred at most ``r_m`` apart, that together hold every point within
+    ``r_m`` of it."""
+    out: list[list[float]] = [[] for _ in legs]
+    if not legs:
+        return out
+    a = np.array([leg.start[:2] for leg in legs], dtype=float)
+    b = np.array([leg.end[:2] for leg in legs], dtype=float)
+    lengths = [math.hypot(g.end[0] - g.start[0], g.end[1] - g.start[1]) for g in legs]
+    length = np.array(lengths)
+    pieces = np.maximum(1, np.ceil(length / r_m)).astype(np.int64)
+    row = np.repeat(np.arange(len(legs)), pieces)
+    first = np.cumsum(pieces) - pieces
+    t = (np.arange(int(pieces.sum())) - first[row] + 0.5) / pieces[row]
+    centres = a[row] + t[:, None] * (b[row] - a[row])
+    # A point within r of a piece is within r plus half the piece of its middle.
+    radii = r_m + 0.5 * length[row] / pieces[row] + 1e-6
+    near = problem.sensor_tree.query_ball_point(centres, radii, return_sorted=False)
+    pairs = {(int(k), i) for k, found in zip(row.tolist(), near, strict=True) for i in found}
+    r2 = r_m**2
+    for k, i in sorted(pairs):
+        (ax, ay, _), (bx, by, _), span = legs[k].start, legs[k].end, lengths[k]
+        dx, dy = (bx - ax) / span, (by - ay) / span
+        cx, cy = problem.xy_m[i]
+        along = (cx - ax) * dx + (cy - ay) * dy
+        off2 = (cx - ax) ** 2 + (cy - ay) ** 2 - along**2
+        if off2 >= r2:
+            continue
+        half = math.sqrt(r2 - off2)
+        out[k] += [f for f in ((along - half) / span, (along + half) / span) if 0 < f < 1]
+    return out
 
 
 def _samples(
