@@ -80,7 +80,8 @@ def plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
     lines.append(
         f"longest mission {plan.max_time_s:.1f} s, shortest {plan.min_time_s:.1f} s, "
         f"lower bound {plan.lower_bound_s:.1f} s (longest / bound = {ratio:.3f}); "
-        f"times at v_f {fleet.horizontal_speed_m_s:g} m/s, v_h {fleet.vertical_speed_m_s:g} m/s, "
+        f"times at v_f {fleet.horizontal_speed_m_s:g} m/s, v_h {fleet.vertical_speed_m_s:g} m/s"
+        f"{'' if problem.wind.calm else f' in {problem.wind.describe()}'}, "
         "take-off and landing included"
     )
     grounded = sum(1 for v in plan.vehicles if not v.legs)
