@@ -30,9 +30,9 @@ from ftpgcs.planning.flight_time import AutopilotParams, leg_times_s
 from ftpgcs.planning.plan import FlightPlan, LegKind, sensor_order
 from ftpgcs.planning.pps import BOUNDED_GRID_N, paper_grid, ppsa
 from ftpgcs.planning.replan import Flying, Replan, replan
-from ftpgcs.planning.route import Stop, legs_for
+from ftpgcs.planning.route import legs_for
 from ftpgcs.planning.solve import plan, plan_campaign
-from ftpgcs.planning.sorties import Campaign, expected_sortie_time, timeline
+from ftpgcs.planning.sorties import Campaign, base_side_visit, expected_sortie_time, timeline
 from ftpgcs.scenario import Scenario
 
 MORE_VEHICLES_TRIED = 12
@@ -137,22 +137,10 @@ def check_round_trips(scenario: Scenario, params: AutopilotParams, limit_s: floa
     problem = scenario.problem.with_position_error(params.position_error_m)
     fleet = problem.fleet
     pps = ppsa(problem, paper_grid(problem, min(problem.n, BOUNDED_GRID_N)))
-    r = problem.disk_radius_m
     ids = [s.id for s in problem.sensors]
     worst: tuple[float, int, dict[LegKind, float]] | None = None
-    for i, (east, north) in enumerate(problem.xy_m.tolist()):
-        gap = math.hypot(east, north)
-        # PPSA's visit: depth_m in from the disk's edge nearest the base, towards the sensor.
-        reach = max(gap - max(r - float(pps.depth_m[i]), 0.0), 0.0)
-        scale = reach / gap if gap > 0 else 0.0
-        stop = Stop(
-            east * scale,
-            north * scale,
-            sensor=i,
-            hover_alt_m=fleet.cruise_alt_m - float(pps.dive_m[i]),
-            hover_s=float(pps.hover_s[i]),
-        )
-        legs = legs_for([stop], fleet)
+    for i in range(problem.n):
+        legs = legs_for([base_side_visit(problem, pps, i)], fleet)
         times = leg_times_s(
             legs,
             params,

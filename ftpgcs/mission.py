@@ -59,6 +59,7 @@ from ftpgcs.planning.terrain import (
 from ftpgcs.scenario import Scenario
 
 __all__ = [
+    "ITEM_ROUNDING_M",
     "POSITIONAL",
     "Firmware",
     "FleetMissions",
@@ -83,6 +84,11 @@ __all__ = [
     "scenario_missions",
     "with_wind_sweep",
 ]
+
+
+ITEM_ROUNDING_M = 0.01
+"""How far a stored item may be from the point it was made from: items keep 1e-7 degree
+and float32 metres, a centimetre at most. Clearances of items as stored are judged with it."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -461,8 +467,7 @@ def scenario_missions(scenario: Scenario, plan: FlightPlan, firmware: Firmware) 
     if terrain is not None:
         lows = leg_clearances(terrain, built.legs)
         for low in lows:
-            # Items keep 1e-7 degree and float32 metres: a centimetre is their rounding.
-            if not low.clearance_m >= terrain.margin_m - 0.01:
+            if not low.clearance_m >= terrain.margin_m - ITEM_ROUNDING_M:
                 lat, lon = scenario.frame.on_field(low.east_m, low.north_m)
                 raise PlanningError(
                     f"vehicle {low.vehicle} leg {low.leg} ({low.kind}) comes within "

@@ -213,14 +213,10 @@ def _on_ground(
     no DEM, and every sensor at the base's altitude: the flat field)."""
     from ftpgcs.terrain import open_dem, terrain_grid
 
-    # Without a DEM a GeoJSON point's altitude is left alone, as before heights were read:
-    # GIS tools write one (often 0, or a GPS fix's) whether or not it means the ground.
-    given = [
-        entry.alt_amsl_m
-        for entry in entries
-        if "terrain" in doc or "coordinates" not in entry.field_of("alt_amsl_m")
-    ]
     if "terrain" not in doc:
+        # Without a DEM a GeoJSON point's altitude is left alone, as before heights were read:
+        # GIS tools write one (often 0, or a GPS fix's) whether or not it means the ground.
+        given = [e.alt_amsl_m for e in entries if "coordinates" not in e.field_of("alt_amsl_m")]
         if all(alt == base.alt_amsl_m for alt in given if alt is not None):
             return sensors, None
         raise ScenarioError(

@@ -14,7 +14,7 @@ from ftpgcs.autopilots import autopilot
 from ftpgcs.errors import InputError
 from ftpgcs.fence import MAX_POLYGON_VERTICES, Fence
 from ftpgcs.items import POSITIONAL, MavCmd, MavFrame, MissionItem, SpeedType
-from ftpgcs.mission import Mission
+from ftpgcs.mission import ITEM_ROUNDING_M, Mission
 from ftpgcs.planning.problem import MAX_SPEED_M_S
 
 NAV_FRAMES = frozenset(
@@ -116,8 +116,7 @@ def _below_home_problem(mission: Mission, item: MissionItem) -> str | None:
         return (
             f"altitude (z) is {item.z:g} m below home, over ground {terrain.source} does not cover"
         )
-    # Items keep float32 metres and 1e-7 degree: a centimetre is their rounding.
-    if item.z - under_m < terrain.margin_m - 0.01:
+    if item.z - under_m < terrain.margin_m - ITEM_ROUNDING_M:
         return (
             f"altitude (z) is {item.z:g} m below home, {item.z - under_m:.1f} m above the ground "
             f"under it ({terrain.source}): under the {terrain.margin_m:g} m it must keep "

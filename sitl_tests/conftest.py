@@ -36,6 +36,51 @@ class Fleet:
     processes: list[subprocess.Popen[bytes]] = field(default_factory=list)
 
 
+def run_ftpgcs(*args: str, timeout_s: float) -> subprocess.CompletedProcess[str]:
+    """`python -m ftpgcs ARGS` as a user runs it, from the checkout, its output captured."""
+    return subprocess.run(
+        [sys.executable, "-m", "ftpgcs", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        cwd=ROOT,
+    )
+
+
+def plan_and_fly(
+    scenario: Path,
+    out: Path,
+    log: Path,
+    firmware: str,
+    urls: list[str],
+    sysids: list[int] | None = None,
+    timeout_s: int = 900,
+) -> subprocess.CompletedProcess[str]:
+    """`ftpgcs plan SCENARIO --upload URL... --start --watch --log LOG`: the whole flight, the
+    watch given ``timeout_s`` (and the run 300 s more)."""
+    uploads = [part for url in urls for part in ("--upload", url)]
+    ids = ["--sysids", ",".join(map(str, sysids))] if sysids else []
+    return run_ftpgcs(
+        "plan",
+        str(scenario),
+        "--out",
+        str(out),
+        "--firmware",
+        firmware,
+        *uploads,
+        *ids,
+        "--start",
+        "--watch",
+        "--log",
+        str(log),
+        "--timeout",
+        str(timeout_s),
+        "--connect-timeout",
+        "60",
+        timeout_s=timeout_s + 300,
+    )
+
+
 def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -15,13 +13,7 @@ import pytest
 from ftpgcs.formats.waypoints import read_waypoints
 from ftpgcs.mission import Firmware, MavCmd
 from ftpgcs.scenario import load_scenario
-from sitl_tests.conftest import SCENARIO, TRANSIT, Fleet
-
-
-def ftpgcs(*args: str, timeout_s: float) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "ftpgcs", *args], capture_output=True, text=True, timeout=timeout_s
-    )
+from sitl_tests.conftest import SCENARIO, TRANSIT, Fleet, plan_and_fly, run_ftpgcs
 
 
 def _csv(path: Path) -> list[dict[str, str]]:
@@ -34,25 +26,7 @@ def _csv(path: Path) -> list[dict[str, str]]:
 def fly_and_check(fleet: Fleet, tmp_path: Path, scenario_path: Path = SCENARIO) -> None:
     out = tmp_path / "plan"
     log = tmp_path / "flight"
-    uploads = [part for url in fleet.urls for part in ("--upload", url)]
-    run = ftpgcs(
-        "plan",
-        str(scenario_path),
-        "--out",
-        str(out),
-        "--firmware",
-        fleet.firmware,
-        *uploads,
-        "--start",
-        "--watch",
-        "--log",
-        str(log),
-        "--timeout",
-        "900",
-        "--connect-timeout",
-        "60",
-        timeout_s=1200,
-    )
+    run = plan_and_fly(scenario_path, out, log, fleet.firmware, fleet.urls)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     # Every mission accepted and read back equal.
     assert run.stdout.count("uploaded and verified") == len(fleet.urls), run.stdout
@@ -70,7 +44,7 @@ def fly_and_check(fleet: Fleet, tmp_path: Path, scenario_path: Path = SCENARIO) 
         else:  # PX4's GF_ACTION defaults to 2 (hold): enforced, nothing to warn about
             assert "warning" not in run.stderr, run.stderr
 
-    report = ftpgcs("report", str(log), timeout_s=120)
+    report = run_ftpgcs("report", str(log), timeout_s=120)
     assert report.returncode == 0, report.stdout + report.stderr
     assert "data collected" in report.stdout
     flight = json.loads((log / "report.json").read_text())

@@ -19,14 +19,12 @@ from __future__ import annotations
 import csv
 import math
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from sitl_tests.conftest import ROOT
+from sitl_tests.conftest import ROOT, plan_and_fly, run_ftpgcs
 
 DEM = ROOT / "missions" / "terrain" / "field.tif"
 FIRST_INSTANCE = 30  # TCP 6060 (ArduCopter), UDP 14570 (PX4): instances 30..39 are this test's
@@ -46,16 +44,6 @@ def _scenario(tmp_path: Path) -> Path:
     path = tmp_path / "terrain.toml"
     path.write_text(head + body)
     return path
-
-
-def _ftpgcs(*args: str, timeout_s: float) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "ftpgcs", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-        cwd=ROOT,
-    )
 
 
 def _track(path: Path) -> list[dict[str, float]]:
@@ -119,30 +107,9 @@ def test_terrain_mission_flown_at_its_altitudes(tmp_path: Path, firmware: str) -
         speedup=SPEEDUP,
         first_instance=FIRST_INSTANCE,
     )
-    url = fleet.urls[0]
     out, log = tmp_path / "plan", tmp_path / "flight"
     with fleet:
-        run = _ftpgcs(
-            "plan",
-            str(scenario_path),
-            "--out",
-            str(out),
-            "--firmware",
-            firmware,
-            "--upload",
-            url,
-            "--sysids",
-            ",".join(map(str, fleet.sysids)),
-            "--start",
-            "--watch",
-            "--log",
-            str(log),
-            "--timeout",
-            "900",
-            "--connect-timeout",
-            "60",
-            timeout_s=1200,
-        )
+        run = plan_and_fly(scenario_path, out, log, firmware, fleet.urls, fleet.sysids)
     text = run.stdout[-3000:] + run.stderr[-3000:]
     assert "verified" in run.stdout.lower() or "uploaded" in run.stdout.lower(), text
     track = _track(log / "vehicle-1.csv")
@@ -191,7 +158,7 @@ def test_a_mission_below_home_is_accepted_and_verified(tmp_path: Path, firmware:
         pytest.skip(f"{firmware} SITL: set {', '.join(need)}")
     example = ROOT / "missions" / "terrain" / "field.toml"
     out = tmp_path / "plan"
-    planned = _ftpgcs(
+    planned = run_ftpgcs(
         "plan", str(example), "--out", str(out), "--firmware", firmware, timeout_s=300
     )
     assert planned.returncode == 0, planned.stderr
@@ -207,8 +174,8 @@ def test_a_mission_below_home_is_accepted_and_verified(tmp_path: Path, firmware:
     with fleet:
         url, sysid = fleet.urls[0], str(fleet.sysids[0])
         args = ("upload", str(below[0]), "--firmware", firmware, "--to", url, "--sysids", sysid)
-        refused = _ftpgcs(*args, timeout_s=120)
-        accepted = _ftpgcs(*args, "--scenario", str(example), "--connect-timeout", "60",
+        refused = run_ftpgcs(*args, timeout_s=120)
+        accepted = run_ftpgcs(*args, "--scenario", str(example), "--connect-timeout", "60",
                            timeout_s=300)  # fmt: skip
     assert refused.returncode == 2 and "below home" in refused.stderr, refused.stderr
     text = accepted.stdout + accepted.stderr

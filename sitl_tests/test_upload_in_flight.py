@@ -12,13 +12,11 @@ import threading
 import time
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
 
 import pytest
 
 from ftpgcs.cli import main as cli_main
 from ftpgcs.formats.waypoints import read_waypoints
-from ftpgcs.link import mission_protocol
 from ftpgcs.link.fleet import FleetLinks, fleet_targets, upload_fleet
 from ftpgcs.link.transport import Message
 from ftpgcs.mission import Firmware
@@ -26,6 +24,7 @@ from ftpgcs.sim.sitl import SitlFleet
 from ftpgcs.telemetry import session
 from ftpgcs.telemetry.plan_dir import load_plan
 from ftpgcs.telemetry.replanning import InFlightReplanner
+from tests.test_sim_upload_in_flight import slow_first_replan_read_back
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ROOT / "tests" / "data" / "small.toml"
@@ -46,20 +45,7 @@ def test_a_retried_re_plan_upload_is_flown_once_on_ardupilot_sitl(
     args = ["plan", str(scenario), "--out", str(plan_dir), "--algorithm", "ftpm"]
     assert cli_main([*args, "--firmware", "ardupilot"]) == 0
     plan = load_plan(plan_dir)
-    real_download = mission_protocol.download
-    downloads: dict[int, int] = defaultdict(int)
-    first_read: dict[int, float] = {}
-
-    def late_download(link: Any, *a: Any, **k: Any) -> Any:
-        read = real_download(link, *a, **k)
-        downloads[link.sysid] += 1
-        if downloads[link.sysid] == 2:  # the first read-back of its re-plan
-            first_read[link.sysid] = time.monotonic()
-            time.sleep(LATE_S)
-            return read[:-1]
-        return read
-
-    monkeypatch.setattr(mission_protocol, "download", late_download)
+    downloads, first_read = slow_first_replan_read_back(monkeypatch, LATE_S)
     reached: dict[int, list[tuple[float, int]]] = defaultdict(list)
     disarmed: dict[int, float] = {}
 

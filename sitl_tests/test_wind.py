@@ -15,29 +15,17 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from sitl_tests.conftest import ROOT
+from sitl_tests.conftest import ROOT, plan_and_fly, run_ftpgcs
 
 FIELD = ROOT / "sitl_tests" / "data" / "wind.toml"
 FIRST_INSTANCE = 20  # TCP 5960, sysid 20: clear of the other sitl_tests' fleets
 SPEEDUP = 10.0
 TOLERANCE = 0.05
-
-
-def _ftpgcs(*args: str, timeout_s: float) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "ftpgcs", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-        cwd=ROOT,
-    )
 
 
 def _scenario_in_wind(tmp_path: Path, speed_m_s: float, from_deg: float) -> Path:
@@ -100,32 +88,15 @@ def test_flown_in_wind_as_expected(tmp_path: Path, speed_m_s: float, from_deg: f
     out, log = tmp_path / "plan", tmp_path / "flight"
     started = time.monotonic()
     with fleet:
-        run = _ftpgcs(
-            "plan",
-            str(scenario_path),
-            "--out",
-            str(out),
-            "--firmware",
-            "ardupilot",
-            *[part for url in fleet.urls for part in ("--upload", url)],
-            "--sysids",
-            ",".join(map(str, fleet.sysids)),
-            "--start",
-            "--watch",
-            "--log",
-            str(log),
-            "--timeout",
-            "600",
-            "--connect-timeout",
-            "60",
-            timeout_s=900,
+        run = plan_and_fly(
+            scenario_path, out, log, "ardupilot", fleet.urls, fleet.sysids, timeout_s=600
         )
     wall_s = time.monotonic() - started
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     planned_for = load_scenario(out / "scenario.toml").wind  # the wind the plan was made for
     assert (planned_for.speed_m_s, planned_for.from_deg) == (speed_m_s, from_deg)
 
-    report = _ftpgcs("report", str(log), timeout_s=120)
+    report = run_ftpgcs("report", str(log), timeout_s=120)
     assert report.returncode == 0, report.stdout + report.stderr
     flight = json.loads((log / "report.json").read_text())
     assert flight["all_collected"] is True and flight["missing"] == []

@@ -14,27 +14,29 @@ from ftpgcs.cli import main as cli_main
 DATA = Path(__file__).parent / "data"
 
 
+def _line(printed: str, pattern: str) -> re.Match[str]:
+    found = re.search(pattern, printed, re.MULTILINE)
+    assert found, printed[-3000:]
+    return found
+
+
 def closing(printed: str, vehicle: int) -> tuple[float, float]:
     """(flown, expected) seconds from the monitor's closing line for ``vehicle``."""
-    found = re.search(
+    found = _line(
+        printed,
         rf"^vehicle {vehicle} \(sysid {vehicle}\): landed; flown ([\d.]+) s, \d+% of expected "
         r"([\d.]+) s",
-        printed,
-        re.MULTILINE,
     )
-    assert found, printed[-3000:]
     return float(found[1]), float(found[2])
 
 
 def predicted(printed: str, vehicle: int) -> tuple[float, str]:
     """(landing T+ seconds, the whole line) of the wind watch's prediction for ``vehicle``."""
-    found = re.search(
+    found = _line(
+        printed,
         rf"^vehicle {vehicle}: in the measured wind [\d.]+ m/s from \d+ deg it would land at "
         r"T\+(\d+) s, .*$",
-        printed,
-        re.MULTILINE,
     )
-    assert found, printed[-3000:]
     return float(found[1]), found[0]
 
 

@@ -118,14 +118,12 @@ def test_on_the_ground_an_upload_still_makes_item_0_current() -> None:
         assert ap.copter.current_seq == 0
 
 
-@pytest.mark.parametrize("firmware", list(Firmware))
-def test_a_retried_re_plan_upload_is_flown_once(
-    tmp_path: Path, firmware: Firmware, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Copter 2 is lost; the re-plan's read-back of each other copter differs once and takes
-    8 s (160 s of flight at 20x), so every new mission is uploaded twice while flown."""
-    plan_dir = _three_copters(tmp_path, firmware)
-    plan = load_plan(plan_dir)
+def slow_first_replan_read_back(
+    monkeypatch: pytest.MonkeyPatch, sleep_s: float
+) -> tuple[dict[int, int], dict[int, float]]:
+    """Each copter's second mission read-back (the first of its re-plan) takes ``sleep_s`` more
+    and differs (its last item dropped), once. Returns the read-backs so far by sysid and, by
+    sysid, when that slow read-back had come in (before its sleep)."""
     real_download = mission_protocol.download
     downloads: dict[int, int] = defaultdict(int)
     replan_started: dict[int, float] = {}
@@ -135,11 +133,23 @@ def test_a_retried_re_plan_upload_is_flown_once(
         downloads[link.sysid] += 1
         if downloads[link.sysid] == 2:  # the first read-back of its re-plan
             replan_started[link.sysid] = time.monotonic()
-            time.sleep(8.0)
+            time.sleep(sleep_s)
             return read[:-1]
         return read
 
     monkeypatch.setattr(mission_protocol, "download", flaky_download)
+    return downloads, replan_started
+
+
+@pytest.mark.parametrize("firmware", list(Firmware))
+def test_a_retried_re_plan_upload_is_flown_once(
+    tmp_path: Path, firmware: Firmware, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Copter 2 is lost; the re-plan's read-back of each other copter differs once and takes
+    8 s (160 s of flight at 20x), so every new mission is uploaded twice while flown."""
+    plan_dir = _three_copters(tmp_path, firmware)
+    plan = load_plan(plan_dir)
+    downloads, replan_started = slow_first_replan_read_back(monkeypatch, 8.0)
     m = len(plan.vehicles)
     fleet = SimFleet(m, HOME, firmware=firmware, speedup=SPEEDUP, free_ports=True)
     fleet.vehicles[1].mute_after_s = 60.0

@@ -12,14 +12,13 @@ round trip), and the planning times (today's plan, then the campaign from it).
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from ftpgcs.bench.scale import PAPER_DENSITY_SENSORS, Case
+from ftpgcs.bench.scale import Case
 from ftpgcs.planning.problem import Fleet, Radio
 from ftpgcs.planning.sorties import Sortie
 
@@ -27,7 +26,6 @@ DEFAULT_CASES = "200:3,200:10,200:100,1000:3,1000:10,1000:100"
 FIELD_CAP_M = 7000.0
 """The widest field: from a base at its centre the corner is 4,950 m out, a round trip of
 about 1,100 s at 10 m/s with take-off, landing and a visit, within a 20-minute battery."""
-_PAPER_FIELD_M = 2000.0
 
 
 @dataclass(frozen=True)
@@ -49,11 +47,11 @@ class SortiesRow:
     work_bound_s: float
     reach_bound_s: float
     fleet_bound_s: float
+    """The bound on today's plan's longest mission (bounds.py): flying a copter's sorties
+    back to back with no swap is one mission, so no campaign ends before it either."""
     flown_share_s: float
     """The campaign's own sorties (flight times) and the swaps they force, over the fleet:
     no schedule of these sorties ends earlier; end / this is how well they are shared."""
-    """The bound on today's plan's longest mission (bounds.py): flying a copter's sorties
-    back to back with no swap is one mission, so no campaign ends before it either."""
     plan_s: float
     """Planning time of today's plan."""
     campaign_s: float
@@ -76,7 +74,7 @@ def _flown_share_s(sorties: Sequence[Sortie], vehicles: int, swap_s: float) -> f
 
 def field_side_m(sensors: int) -> float:
     """The paper's density, capped at FIELD_CAP_M."""
-    return min(_PAPER_FIELD_M * math.sqrt(sensors / PAPER_DENSITY_SENSORS), FIELD_CAP_M)
+    return min(Case(sensors, 1).field_m, FIELD_CAP_M)
 
 
 def run_case(case: Case, seed: int, endurance_s: float, swap_s: float) -> SortiesRow:
@@ -117,7 +115,7 @@ def run_case(case: Case, seed: int, endurance_s: float, swap_s: float) -> Sortie
         campaign.end_s,
         tried.get("routes split", campaign.end_s),
         campaign.method,
-        sum(1 for s in campaign.sorties if s.time_s > 0),
+        len(campaign.flown),
         campaign_end_bound_s(problem, work, endurance_s),
         reach_bound_s(problem),
         today.lower_bound_s,

@@ -10,6 +10,11 @@ from pathlib import Path
 from ftpgcs.errors import InputError
 
 
+def _progress(line: str) -> None:
+    """A benchmark's progress line, on stderr as it comes."""
+    print(line, file=sys.stderr, flush=True)
+
+
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     b = sub.add_parser("bench", help="benchmarks run on demand")
     bsub = b.add_subparsers(dest="bench", required=True)
@@ -281,7 +286,7 @@ def run_link(args: argparse.Namespace) -> int:
         vehicles=args.vehicles,
         rates=link.parse_rates(args.rates),
         repeats=args.repeats,
-        progress=lambda line: print(line, file=sys.stderr, flush=True),
+        progress=_progress,
     )
     print(link.format_table(link.summarise(rows)))
     print(f"wrote {csv_path}")
@@ -320,7 +325,7 @@ def run_scale(args: argparse.Namespace) -> int:
         args.algorithm,
         repeats=args.repeats,
         seed=args.seed,
-        progress=lambda line: print(line, file=sys.stderr, flush=True),
+        progress=_progress,
         command=args.command,
     )
     print(scale.format_table(rows))
@@ -350,7 +355,7 @@ def run_wind(args: argparse.Namespace) -> int:
             args.wind,
             args.max_airspeed,
             args.endurance,
-            progress=lambda line: print(line, file=sys.stderr, flush=True),
+            progress=_progress,
         )
         print(wind.format_table(bench))
         benches.append(bench)
@@ -369,15 +374,14 @@ def run_terrain(args: argparse.Namespace) -> int:
     if any(n < 1 for n in sizes) or args.repeats < 1 or args.fields < 0:
         raise InputError("bench terrain: --sizes and --repeats >= 1, --fields >= 0")
 
-    def progress(line: str) -> None:
-        print(line, file=sys.stderr, flush=True)
-
     if args.fields:
         print(
-            terrain.format_losses(terrain.loss_rows(args.fields, seed=args.seed, progress=progress))
+            terrain.format_losses(
+                terrain.loss_rows(args.fields, seed=args.seed, progress=_progress)
+            )
         )
     if sizes:
-        rows = terrain.time_rows(sizes, args.repeats, args.seed, progress=progress)
+        rows = terrain.time_rows(sizes, args.repeats, args.seed, progress=_progress)
         print(terrain.format_times(rows))
     return 0
 
@@ -403,7 +407,7 @@ def run_sorties(args: argparse.Namespace) -> int:
         args.seed,
         args.endurance,
         args.swap,
-        progress=lambda line: print(line, file=sys.stderr, flush=True),
+        progress=_progress,
     )
     print(sorties.format_table(rows))
     return 0

@@ -108,7 +108,7 @@ def run_check(args: argparse.Namespace) -> int:
 def _clearance_lines(scenario: Scenario, missions: Sequence[Mission]) -> list[str]:
     """The least clearance of the missions over the scenario's DEM, then every leg that
     comes closer to the ground than it must, where."""
-    from ftpgcs.mission import mission_clearances
+    from ftpgcs.mission import ITEM_ROUNDING_M, mission_clearances
 
     terrain = scenario.terrain
     assert terrain is not None
@@ -122,7 +122,7 @@ def _clearance_lines(scenario: Scenario, missions: Sequence[Mission]) -> list[st
         f"{terrain.dem_error_m:g}), take-off and landing aside"
     ]
     for low, seq in lows:  # seq: the item the leg flies to, as the file numbers it
-        if low.clearance_m >= must - 0.01:
+        if low.clearance_m >= must - ITEM_ROUNDING_M:
             continue
         lat, lon = scenario.frame.on_field(low.east_m, low.north_m)
         if low.clearance_m != low.clearance_m:

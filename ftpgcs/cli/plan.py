@@ -105,7 +105,7 @@ def plan_table(plan: FlightPlan, problem: Problem, name: str) -> str:
 def campaign_table(campaign: Campaign, problem: Problem, name: str) -> str:
     """A campaign of sorties as the user reads it: each copter's sorties (take-off, landing,
     sensors), then the campaign's end and what bounds it."""
-    flown = [s for s in campaign.sorties if s.time_s > 0]
+    flown = campaign.flown
     copters = sorted({s.vehicle for s in flown})
     lines = [
         f"scenario {name}: {problem.n} sensors, {problem.fleet.vehicles} vehicles, "

@@ -36,7 +36,7 @@ def run_view(args: argparse.Namespace) -> int:
     # Read before serving: a directory that is neither is one error, and nothing listens.
     if is_log_dir(directory):
         print(f"replaying the flight logged in {directory}/ ...", flush=True)
-        _, frames = replay_frames(directory)
+        frames = replay_frames(directory)
         what = f"the flight logged in {directory}/ ({frames[-1][0]:.0f} s), to replay"
         scene_doc = None
     else:

@@ -195,7 +195,7 @@ def _campaign_json(campaign: Campaign) -> dict[str, Any]:
         timeline.append({"vehicle": vehicle, "sorties": len(flown), "events": events})
     return {
         "end_s": campaign.end_s,
-        "sorties": sum(1 for s in campaign.sorties if s.time_s > 0),
+        "sorties": len(campaign.flown),
         "battery_swap_s": campaign.battery_swap_s,
         "max_flight_time_s": campaign.endurance_s,
         "method": campaign.method,

@@ -22,6 +22,7 @@ from matplotlib.transforms import Affine2D, ScaledTranslation
 from ftpgcs.formats.atomic import write_bytes
 from ftpgcs.formats.tracks import track_points, vehicle_colour
 from ftpgcs.planning.plan import FlightPlan, Leg, LegKind, Point
+from ftpgcs.planning.sorties import CAMPAIGN_SUFFIX
 from ftpgcs.scenario import Scenario
 
 __all__ = ["DPI", "LABELS_MAX", "render_plot", "write_plot"]
@@ -175,11 +176,6 @@ def render_plot(scenario: Scenario, plan: FlightPlan) -> bytes:
 def write_plot(path: str | os.PathLike[str], scenario: Scenario, plan: FlightPlan) -> None:
     """Write the PNG of ``plan`` to ``path``; on failure no file or temporary file is left."""
     write_bytes(Path(path), render_plot(scenario, plan))
-
-
-CAMPAIGN_SUFFIX = " campaign"
-"""How solve.plan_campaign names a plan of sorties ("vrp campaign"): each of its vehicle
-plans is one sortie, and its bound is on the campaign's end, not on a sortie."""
 
 
 def _campaign(plan: FlightPlan) -> bool:

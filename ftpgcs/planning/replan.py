@@ -138,9 +138,7 @@ def _replan(
     sensors = tuple(sorted({*owned, *orphans}))
     if not sensors:  # nothing left to collect: everyone goes home
         home = tuple(legs_for([], problem.fleet, f.at_m) for f in flying)
-        times = tuple(sum(leg.duration_s(problem.fleet) for leg in legs) for legs in home)
-        if windy(problem):
-            times = tuple(legs_s(problem, legs) for legs in home)
+        times = tuple(legs_s(problem, legs) for legs in home)
         nothing = Evaluation(times, np.zeros((len(flying), 0)), np.zeros(0), ())
         return Replan(
             tuple(f.vehicle for f in flying), home, tuple(() for _ in flying), times, nothing, ()

@@ -30,8 +30,10 @@ from ftpgcs.planning.pps import (
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.route import Stop, legs_for, stops_of
 from ftpgcs.planning.sorties import (
+    CAMPAIGN_SUFFIX,
     Campaign,
     SortieTime,
+    base_side_visit,
     cut_route,
     relocate,
     schedule,
@@ -447,20 +449,11 @@ def plan_campaign(
     paper_bound = paper_lower_bound_s(problem, pps.time_s)
     best: Campaign | None = None
     tried: list[tuple[str, float]] = []
-    r = problem.disk_radius_m
 
     def nearest(stop: Stop) -> Stop:
-        # PPSA's visit of the sensor moved to the side of its disk that faces the base: its
-        # depth in from the edge, its dive and hover (limits.check_round_trips times it).
-        i = stop.sensor
-        if i is None:
+        if stop.sensor is None:
             return stop
-        east, north = problem.xy_m[i]
-        gap = math.hypot(east, north)
-        reach = max(gap - max(r - float(pps.depth_m[i]), 0.0), 0.0)
-        scale = reach / gap if gap > 0 else 0.0
-        alt = fleet.cruise_alt_m - float(pps.dive_m[i])
-        return Stop(east * scale, north * scale, i, alt, max(float(pps.hover_s[i]), CALM_HOVER_S))
+        return base_side_visit(problem, pps, stop.sensor, CALM_HOVER_S)
 
     def consider(method: str, routes: list[list[Stop]], owners: list[int] | None) -> None:
         nonlocal best
@@ -482,7 +475,7 @@ def plan_campaign(
         order = sorted(range(len(routes)), key=lambda k: who[k])
         campaign_plan = replace(
             certified,
-            algorithm=f"{today.algorithm} campaign",  # formats/plot.py reads the suffix
+            algorithm=f"{today.algorithm}{CAMPAIGN_SUFFIX}",
             vehicles=tuple(certified.vehicles[k] for k in order),
             notes=(*certified.notes, f"sorties: {method}"),
         )

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from ftpgcs.errors import InputError
 from ftpgcs.planning.flight_time import AutopilotParams, expected_time_s
 from ftpgcs.planning.plan import FlightPlan, Leg
+from ftpgcs.planning.pps import PpsSolution
 from ftpgcs.planning.problem import Problem
 from ftpgcs.planning.route import Stop, legs_for
 
@@ -42,6 +43,26 @@ def expected_sortie_time(problem: Problem, params: AutopilotParams) -> SortieTim
     return time_s
 
 
+def base_side_visit(
+    problem: Problem, pps: PpsSolution, sensor: int, least_hover_s: float = 0.0
+) -> Stop:
+    """PPSA's visit of ``sensor`` moved to the side of its disk that faces the base: its
+    depth in from the edge nearest the base (towards the sensor), its dive and its hover
+    (at least ``least_hover_s``). The shortest round trip to the sensor from the base: the
+    visit a sortie of its own flies (limits.check_round_trips, solve.plan_campaign)."""
+    east, north = (float(v) for v in problem.xy_m[sensor])
+    gap = math.hypot(east, north)
+    reach = max(gap - max(problem.disk_radius_m - float(pps.depth_m[sensor]), 0.0), 0.0)
+    scale = reach / gap if gap > 0 else 0.0
+    return Stop(
+        east * scale,
+        north * scale,
+        sensor,
+        problem.fleet.cruise_alt_m - float(pps.dive_m[sensor]),
+        max(float(pps.hover_s[sensor]), least_hover_s),
+    )
+
+
 @dataclass(frozen=True)
 class Sortie:
     """One flight of one copter: from take-off at the base to its landing there."""
@@ -60,6 +81,11 @@ class Sortie:
         return self.start_s + self.time_s
 
 
+CAMPAIGN_SUFFIX = " campaign"
+"""How plan_campaign names a plan of sorties ("vrp campaign"): each of its vehicle plans is one
+sortie, and its bound is on the campaign's end, not on a sortie (formats/plot.py reads it)."""
+
+
 @dataclass(frozen=True)
 class Campaign:
     """A fleet's sorties: ``plan`` has one VehiclePlan per sortie, in ``sorties`` order."""
@@ -74,9 +100,14 @@ class Campaign:
     """Every campaign the planner made, as (method, its end), the one kept among them."""
 
     @property
+    def flown(self) -> list[Sortie]:
+        """The sorties that fly (a copter with nothing to do has an empty one)."""
+        return [s for s in self.sorties if s.time_s > 0]
+
+    @property
     def end_s(self) -> float:
         """The last landing."""
-        return max((s.end_s for s in self.sorties if s.time_s > 0), default=0.0)
+        return max((s.end_s for s in self.flown), default=0.0)
 
     @property
     def one_sortie(self) -> bool:

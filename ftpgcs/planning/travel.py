@@ -35,6 +35,9 @@ HEADINGS = 1440
 slowdown moves by at most a few 1e-4 of itself in a 10 m/s wind, far below the routing's
 other approximations."""
 
+_ANGLES = np.linspace(0.0, 2.0 * math.pi, HEADINGS + 1)
+"""The table's headings, radians from east (one more closes the circle)."""
+
 UNFLYABLE = 1e6
 """The slowdown a matrix gives a heading that cannot be flown (a leg the wind forbids is
 refused before any plan is kept; a finite number keeps the routing's integers finite)."""
@@ -100,15 +103,20 @@ def _table(problem: Problem) -> FloatArray:
         known = _TABLES.get(key)
     if known is not None:
         return known
-    angles = np.linspace(0.0, 2.0 * math.pi, HEADINGS + 1)
     table = np.array(
-        [min(air.slowdown((math.cos(a), math.sin(a)), v_f, wind), UNFLYABLE) for a in angles]
+        [min(air.slowdown((math.cos(a), math.sin(a)), v_f, wind), UNFLYABLE) for a in _ANGLES]
     )
     with _TABLES_LOCK:
         if len(_TABLES) > 64:  # a bound on the memory: forgotten all at once
             _TABLES.clear()
         _TABLES[key] = table
     return table
+
+
+def _table_slowdown(problem: Problem, d: FloatArray) -> FloatArray:
+    """The slowdown of legs along each (..., 2) vector ``d``, read from the table."""
+    angle = np.mod(np.arctan2(d[..., 1], d[..., 0]), 2.0 * math.pi)
+    return np.asarray(np.interp(angle, _ANGLES, _table(problem)))
 
 
 def segments_s(problem: Problem, a_m: FloatArray, b_m: FloatArray) -> FloatArray:
@@ -118,9 +126,7 @@ def segments_s(problem: Problem, a_m: FloatArray, b_m: FloatArray) -> FloatArray
     still = np.hypot(d[..., 0], d[..., 1]) / problem.fleet.horizontal_speed_m_s
     if not windy(problem):
         return np.asarray(still)
-    angle = np.mod(np.arctan2(d[..., 1], d[..., 0]), 2.0 * math.pi)
-    grid = np.linspace(0.0, 2.0 * math.pi, HEADINGS + 1)
-    return np.asarray(still * np.interp(angle, grid, _table(problem)))
+    return np.asarray(still * _table_slowdown(problem, d))
 
 
 def slowdown_matrix(problem: Problem, points_m: FloatArray) -> FloatArray:
@@ -129,10 +135,7 @@ def slowdown_matrix(problem: Problem, points_m: FloatArray) -> FloatArray:
     k = len(points_m)
     if not windy(problem):
         return np.ones((k, k))
-    d = points_m[None, :, :] - points_m[:, None, :]
-    angle = np.mod(np.arctan2(d[..., 1], d[..., 0]), 2.0 * math.pi)
-    table = _table(problem)
-    out = np.interp(angle, np.linspace(0.0, 2.0 * math.pi, HEADINGS + 1), table)
+    out = _table_slowdown(problem, points_m[None, :, :] - points_m[:, None, :])
     np.fill_diagonal(out, 1.0)
     return np.asarray(out)
 

@@ -68,6 +68,7 @@ from ftpgcs.telemetry.wind_watch import (
     DEFAULT_WIND_TOLERANCE_M_S,
     Prediction,
     as_wind,
+    departure_m_s,
 )
 
 
@@ -217,10 +218,8 @@ class InFlightReplanner:
     ) -> None:
         wind = as_wind(breach.wind)
         done = self._replanned_wind
-        if done is not None:
-            (de, dn), (we, wn) = done.towards_m_s, wind.towards_m_s
-            if math.hypot(de - we, dn - wn) <= self.wind_tolerance_m_s:
-                return  # re-planned for this wind already
+        if done is not None and departure_m_s(breach.wind, done) <= self.wind_tolerance_m_s:
+            return  # re-planned for this wind already
         self._replanned_wind = wind
         if breach.landing_s is None:
             why = f"could not finish its mission ({breach.refusal})"

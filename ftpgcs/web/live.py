@@ -80,11 +80,6 @@ class LiveMap:
             self._fraction_versions = [0] * n
             self._scene = (self._bump(), scene)
 
-    @property
-    def scene(self) -> dict[str, Any] | None:
-        with self._cond:
-            return self._scene[1]
-
     def set_vehicle(self, vehicle: int, record: dict[str, Any]) -> None:
         """``vehicle``'s whole record now (mode, position, ...), when it differs from the last."""
         with self._cond:

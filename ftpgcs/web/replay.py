@@ -67,9 +67,9 @@ def is_log_dir(path: Path) -> bool:
     return (path / "telemetry.tlog").is_file()
 
 
-def replay_frames(log_dir: Path) -> tuple[LiveMap, list[list[Any]]]:
-    """The map's state at the end of the flight logged in ``log_dir``, and its frames:
-    [t_s, delta] after each round of the monitor (t_s: seconds from the first message)."""
+def replay_frames(log_dir: Path) -> list[list[Any]]:
+    """The frames of the flight logged in ``log_dir``: [t_s, delta] of the map after each
+    round of the monitor (t_s: seconds from the first message), the last one its end."""
     plan = load_plan(log_dir)
     summary_path = log_dir / "summary.json"
     summary = {}
@@ -135,7 +135,7 @@ def replay_frames(log_dir: Path) -> tuple[LiveMap, list[list[Any]]]:
     span_s = messages[-1][0] - first_wall_s
     monitor.run(timeout_s=span_s + 2 * TICK_S, view=False)
     frame()
-    return live, frames
+    return frames
 
 
 __all__ = ["is_log_dir", "replay_frames", "tlog_messages"]

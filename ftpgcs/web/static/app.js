@@ -9,12 +9,11 @@
   const SVG_NS = "http://www.w3.org/2000/svg";
 
   window.ftpgcsUpdates = 0;
-  window.ftpgcsMap = null; // the Leaflet map, for tests that point at a place on it
 
   const map = L.map("map", { zoomSnap: 0.25, preferCanvas: false });
   L.control.scale({ imperial: false, maxWidth: 160 }).addTo(map);
   map.setView([0, 0], 2);
-  window.ftpgcsMap = map;
+  window.ftpgcsMap = map; // the Leaflet map, for tests that point at a place on it
 
   let view = null; // everything drawn for one scene
 
@@ -44,6 +43,13 @@
     return `hsl(${Math.round(20 + 80 * f)}, 75%, 50%)`; // orange towards green
   }
 
+  function pixelsPerMetre(scene) {
+    // Screen pixels per metre, measured north-south at the base (one scale for the field).
+    const base = L.latLng(scene.base);
+    return map.latLngToLayerPoint(base).y -
+      map.latLngToLayerPoint([base.lat + 1 / 111320, base.lng]).y;
+  }
+
   // Past CANVAS_OVER sensors the disks are not Leaflet layers (some 100 us each to add) but
   // one pass over a canvas that Leaflet's own renderer places, sizes and redraws on moves.
   const DiskCanvas = L.Canvas.extend({
@@ -51,9 +57,7 @@
     _draw: function () {
       const ctx = this._ctx, map = this._map, scene = this._scene;
       if (!scene) return;
-      const base = L.latLng(scene.base);
-      const p0 = map.latLngToLayerPoint(base);
-      const perM = p0.y - map.latLngToLayerPoint([base.lat + 1 / 111320, base.lng]).y;
+      const perM = pixelsPerMetre(scene);
       const r = scene.radius_m * perM, rr = scene.robust_radius_m * perM;
       const robust = scene.robust_radius_m < scene.radius_m - 0.01 && rr > 2;
       ctx.save();
@@ -85,10 +89,7 @@
   function nearestSensor(scene, latlng) {
     // For the canvas's tooltip: the disk under the pointer, if any (a scan: 10,000 is quick).
     const p = map.latLngToLayerPoint(latlng);
-    const base = L.latLng(scene.base);
-    const perM = map.latLngToLayerPoint(base).y -
-      map.latLngToLayerPoint([base.lat + 1 / 111320, base.lng]).y;
-    let best = -1, bestD = scene.radius_m * perM;
+    let best = -1, bestD = scene.radius_m * pixelsPerMetre(scene);
     for (let i = 0; i < scene.sensors.length; i++) {
       const q = map.latLngToLayerPoint([scene.sensors[i][1], scene.sensors[i][2]]);
       const d = Math.hypot(q.x - p.x, q.y - p.y);
@@ -145,7 +146,7 @@
       return el("span", {}, `${id}: ${tipText(i, data)}`);
     }, { sticky: true });
     for (let i = 0; i < (canvas ? 0 : n); i++) {
-      const [id, lat, lon, data] = scene.sensors[i];
+      const [id, lat, lon] = scene.sensors[i];
       const disk = L.circle([lat, lon], {
         radius: scene.radius_m, renderer, weight: 1, color: "#777", fillColor: fillFor(0),
         fillOpacity: 0.35, className: "sensor-disk", sensor: i,
@@ -162,7 +163,7 @@
         path.setAttribute("data-sensor", id);
         path.setAttribute("data-fraction", "0.000");
       }
-      disks.push({ disk, path, data, fraction: 0 });
+      disks.push({ disk, path, fraction: 0 });
     }
     const base = add(L.marker(scene.base, {
       icon: L.divIcon({ className: "base-icon", iconSize: [10, 10] }), title: "base",
@@ -175,7 +176,7 @@
     for (const v of scene.vehicles) {
       vehicles[v.vehicle] = makeVehicle(v, add, tbody, lines);
     }
-    view = { scene, all, add, disks, canvas, vehicles, routeSets: 0, collected: 0 };
+    view = { scene, all, add, disks, canvas, vehicles, collected: 0 };
     document.getElementById("title").textContent = scene.title;
     document.getElementById("sensors-total").textContent = String(n);
     document.getElementById("vehicles-total").textContent = String(scene.vehicles.length);
@@ -321,7 +322,6 @@
 
   function applyRoutes(sets) {
     for (const set of sets) {
-      view.routeSets += 1;
       for (const [k, route] of Object.entries(set.routes)) {
         const v = view.vehicles[k];
         if (!v) continue;
@@ -448,18 +448,10 @@
 
   let tiles = null;
 
-  // For the benchmark: when the first state came, and how long drawing it took (ms).
-  window.ftpgcsTimings = {};
-
   function received(doc) {
-    const started = performance.now();
-    if (window.ftpgcsTimings.firstMs === undefined) window.ftpgcsTimings.firstMs = started;
     if (doc.tiles) tiles = doc.tiles;
     if (doc.replay) { if (!replay) startReplay(doc); return; }
     apply(doc, true);
-    if (window.ftpgcsTimings.drawMs === undefined) {
-      window.ftpgcsTimings.drawMs = performance.now() - started;
-    }
     window.ftpgcsUpdates += 1;
   }
   const source = new EventSource("events");
